@@ -691,3 +691,20 @@ def test_launch_helpers(tmp_path):
                  "tpik:\n  ros__parameters:\n    b: true\n")
     assert goal_logic.read_parameter_file(f, "tpik") == {"a": 1.0, "link_lengths.hand": 0.06,
                                                          "b": True}
+
+
+def test_callback_load_counts_and_shares():
+    from mgaxos_kinematics.node_logic import CallbackLoad
+
+    t = [100.0]
+    load = CallbackLoad(lambda: t[0])
+    load.add("task_command", 10, 0.002)
+    load.add("task_command", 30, 0.006)
+    load.add("control_cycle", 1, 0.001)
+    t[0] = 101.0
+    assert load.totals() == {"task_command": (40, 0.008), "control_cycle": (1, 0.001)}
+    line = load.summary()
+    assert "over 1.0 s" in line
+    assert "task_command 40 x, 200 us each, 0.8 %" in line
+    assert "control_cycle 1 x, 1000 us each, 0.1 %" in line
+    assert CallbackLoad(lambda: 0.0).summary().endswith("none")

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -361,6 +361,40 @@ class LogThrottle:
             return None
         self._last[key] = now
         return self._suppressed.pop(key, 0)
+
+
+class CallbackLoad:
+    """Callbacks run and time spent per input, for the line a node logs on exit.
+
+    ``add(key, count, seconds)`` after each callback (``count`` messages handled in
+    ``seconds`` [s]); :meth:`summary` gives one line, e.g. ``callback load over 30.0 s:
+    task_command 3012 x, 41 us each, 0.4 %; timer 3000 x, 310 us each, 3.1 %``.
+
+    Args:
+        clock: a monotonic clock [s] (``time.monotonic`` in the nodes).
+    """
+
+    def __init__(self, clock: Callable[[], float]) -> None:
+        self._clock = clock
+        self._start = clock()
+        self._load: dict[str, list[float]] = {}
+
+    def add(self, key: str, count: int, seconds: float) -> None:
+        entry = self._load.setdefault(key, [0, 0.0])
+        entry[0] += count
+        entry[1] += seconds
+
+    def totals(self) -> dict[str, tuple[int, float]]:
+        """key -> (count, seconds) so far."""
+        return {k: (int(n), float(s)) for k, (n, s) in self._load.items()}
+
+    def summary(self) -> str:
+        wall = max(self._clock() - self._start, 1e-9)
+        parts = [
+            f"{key} {int(n)} x, {1e6 * s / n:.0f} us each, {100 * s / wall:.1f} %"
+            for key, (n, s) in self._load.items() if n
+        ]
+        return f"callback load over {wall:.1f} s: " + ("; ".join(parts) or "none")
 
 
 # ============================================================================ parameters

@@ -55,6 +55,7 @@ from .dh import JOINT_NAMES, N_JOINTS
 from .node_logic import (
     BASE_FRAME_ID,
     STATE_NAMES,
+    CallbackLoad,
     CommandRejected,
     LogThrottle,
     ParameterError,
@@ -66,7 +67,17 @@ from .node_logic import (
     status_fields,
     tpik_param_specs,
 )
-from .ros_main import run_node
+from .ros_main import run_node, take_pending
+
+#: Queue depth of the task command subscription. Every callback empties the queue (see
+#: ``_on_command``), so depth costs no latency; it only decides how long this process may be
+#: kept off the CPU during a 1 kHz flood before a message is lost: 100 ms.
+COMMAND_QUEUE_DEPTH = 100
+#: Queue depth of the joint state subscription (only the newest one is used).
+JOINT_STATE_QUEUE_DEPTH = 10
+#: Most messages one callback takes from its queue before it lets the executor run the
+#: control timer (a bound on how long one input can hold the loop: ~2000 x ~50 us = 0.1 s).
+MAX_TAKE_PER_CALLBACK = 2000
 
 _PARAM_TYPES = {
     "bool": Parameter.Type.BOOL,
@@ -168,8 +179,11 @@ class TpikNode(Node):
             Float64MultiArray, "mgaxos/velocity_controller/commands", 10
         )
         self._status_pub = self.create_publisher(TpikStatus, "mgaxos/tpik_status", 10)
-        self.create_subscription(TaskCommand, "mgaxos/task_command", self._on_command, 10)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state, 10)
+        self._load = CallbackLoad(time.monotonic)
+        self._command_sub = self.create_subscription(
+            TaskCommand, "mgaxos/task_command", self._on_command, COMMAND_QUEUE_DEPTH)
+        self._joint_state_sub = self.create_subscription(
+            JointState, "joint_states", self._on_joint_state, JOINT_STATE_QUEUE_DEPTH)
         self.create_service(Trigger, "~/stop", self._on_stop)
         self.create_service(Trigger, "~/resume", self._on_resume)
         self._timer = self.create_timer(1.0 / settings.rate_hz, self._on_timer)
@@ -217,9 +231,19 @@ class TpikNode(Node):
 
     # -- callbacks ---------------------------------------------------------------------
     def _on_command(self, msg: TaskCommand) -> None:
+        # Every queued command is handled here, oldest first, not one per executor wait: under
+        # a flood of malformed commands the one valid command among them must not be lost to
+        # a full queue, and the timer and joint states must keep their turn.
+        t0 = time.monotonic()
+        batch = [msg, *take_pending(self._command_sub, MAX_TAKE_PER_CALLBACK)]
+        stamp_now = self.get_clock().now().nanoseconds * 1e-9
+        for m in batch:
+            self._handle_command(m, time.monotonic(), stamp_now)
+        self._load.add("task_command", len(batch), time.monotonic() - t0)
+
+    def _handle_command(self, msg: TaskCommand, now: float, stamp_now: float) -> None:
         try:
-            self._core.on_command(msg, time.monotonic(),
-                                  self.get_clock().now().nanoseconds * 1e-9)
+            self._core.on_command(msg, now, stamp_now)
         except CommandRejected as exc:
             self._warn_throttled(
                 f"command:{exc.field}",
@@ -228,13 +252,24 @@ class TpikNode(Node):
             )
 
     def _on_joint_state(self, msg: JointState) -> None:
-        try:
-            self._core.on_joint_state(msg.name, msg.position, time.monotonic())
-        except ValueError as exc:
-            self._warn_throttled("joint_state", f"ignored joint state: {exc}")
+        t0 = time.monotonic()
+        batch = [msg, *take_pending(self._joint_state_sub, MAX_TAKE_PER_CALLBACK)]
+        for m in reversed(batch):  # the newest valid one counts; older ones are superseded
+            try:
+                self._core.on_joint_state(m.name, m.position, time.monotonic())
+                break
+            except ValueError as exc:
+                self._warn_throttled("joint_state", f"ignored joint state: {exc}")
+        self._load.add("joint_states", len(batch), time.monotonic() - t0)
 
     def _on_timer(self) -> None:
-        self._publish(self._core.tick(time.monotonic()))
+        t0 = time.monotonic()
+        self._publish(self._core.tick(t0))
+        self._load.add("control_cycle", 1, time.monotonic() - t0)
+
+    def log_callback_load(self) -> None:
+        """Log where this node's time went, per input (on exit)."""
+        self.get_logger().info(self._load.summary())
 
     def _on_stop(self, request, response):
         self._core.stop()
@@ -284,7 +319,12 @@ class TpikNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run mgaxos_kinematics tpik_node``."""
-    run_node(TpikNode, on_exit=lambda n: n.publish_zero(), args=args)
+    run_node(TpikNode, on_exit=_on_exit, args=args)
+
+
+def _on_exit(node: TpikNode) -> None:
+    node.publish_zero()  # first: the servo must not keep the last non-zero command
+    node.log_callback_load()
 
 if __name__ == "__main__":
     main()
