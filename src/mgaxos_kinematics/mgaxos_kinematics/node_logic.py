@@ -27,6 +27,7 @@ Units: SI (m, rad, s) unless a name says otherwise; vectors in the base frame 0
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from . import so3
-from .dh import JOINT_NAMES, LENGTH_RANGES, N_JOINTS, LinkLengthError, LinkLengths
+from .dh import JOINT_NAMES, LENGTH_RANGES, N_JOINTS, READY_POSE, LinkLengthError, LinkLengths
 from .limits import JointLimits
 from .model import SEW_REFERENCE, ExoskeletonModel
 from .tasks import TASK_NAMES, TaskTargets
@@ -783,6 +784,28 @@ class TpikCore:
     def apply(self, settings: TpikSettings) -> None:
         """Switch to new settings (one assignment: the next tick uses all of them)."""
         self.settings = settings
+
+    def warm_up(self) -> float:
+        """Solve once, all four tasks active, at READY_POSE; returns the time it took [s].
+
+        The first solve of a process compiles the numba kernels (seconds) or loads them from
+        their cache: done here, before the control timer starts, the first control cycle with
+        a real command is as fast as every other one instead of stalling the loop (and aging
+        every input past its timeout). A solver of its own is used, so the settings' solver
+        keeps no memory of this step.
+        """
+        s = self.settings
+        t0 = time.perf_counter()
+        fk = s.model.forward(READY_POSE)
+        sew = s.model.sew(READY_POSE)
+        targets = TaskTargets(
+            scapula=float(READY_POSE[0]),
+            handle_position=fk.handle_position,
+            handle_rotation=fk.handle_rotation,
+            sew_angle=sew.angle if sew.defined else None,
+        )
+        TpikSolver(s.model, s.config).step(READY_POSE, targets)
+        return time.perf_counter() - t0
 
     # -- the control cycle ----------------------------------------------------------------
     def gate(self, now: float) -> tuple[int, str] | None:

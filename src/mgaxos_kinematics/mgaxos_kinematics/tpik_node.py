@@ -174,6 +174,9 @@ class TpikNode(Node):
             self.get_logger().warning(warning)
         self._core = TpikCore(settings)
         self._throttle = LogThrottle(1.0)
+        warm = self._core.warm_up()  # before the timer: the first cycle must not compile
+        kernels = "compiled kernels" if settings.model.compiled else "numpy"
+        self.get_logger().info(f"solver ready in {warm:.2f} s ({kernels})")
 
         self._vel_pub = self.create_publisher(
             Float64MultiArray, "mgaxos/velocity_controller/commands", 10

@@ -44,7 +44,13 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.dh import JOINT_NAMES, LENGTH_RANGES, LinkLengthError, LinkLengths
+from mgaxos_kinematics.dh import (
+    JOINT_NAMES,
+    LENGTH_RANGES,
+    READY_POSE,
+    LinkLengthError,
+    LinkLengths,
+)
 from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.node_logic import (
     BASE_FRAME_ID,
@@ -167,6 +173,9 @@ class TrajectoryGeneratorNode(Node):
             except (LinkLengthError, InvalidTargets) as exc:
                 self.get_logger().fatal(f"invalid parameters: {exc}")
                 raise
+        # the first kinematics call compiles the numba kernels (or loads their cache): here,
+        # not in the first control period of a goal move
+        self._model.evaluate(READY_POSE[None])
         self._pub = self.create_publisher(TaskCommand, "mgaxos/task_command", 10)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, 10)
         self.create_subscription(TaskCommand, "~/goal", self._on_goal, 10)
