@@ -145,7 +145,15 @@ class TestTpikNode(unittest.TestCase):
             self.cmd_pub.publish(self.command(p, nan))
             time.sleep(1.0 / rate)
 
-    def wait_state(self, state, timeout=2.0):
+    def stream_until_tracking(self, p, timeout=10.0):
+        """Stream ``p`` until the node reports TRACKING (at once, unless the host is loaded)."""
+        end = time.monotonic() + timeout
+        self.stream(p, 0.2)
+        while self.status.state != TpikStatus.STATE_TRACKING and time.monotonic() < end:
+            self.stream(p, 0.05)
+        self.assertEqual(self.status.state, TpikStatus.STATE_TRACKING)
+
+    def wait_state(self, state, timeout=10.0):
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if self.status is not None and self.status.state == state:
@@ -183,7 +191,10 @@ class TestTpikNode(unittest.TestCase):
     def test_2_command_moves_toward_it(self):
         target = self.target()
         err0 = np.linalg.norm(target - self.handle())
+        end = time.monotonic() + 10.0  # about 1 s; more only on a heavily loaded machine
         self.stream(target, 1.0)
+        while np.linalg.norm(target - self.handle()) >= 0.2 * err0 and time.monotonic() < end:
+            self.stream(target, 0.2)
         err = np.linalg.norm(target - self.handle())
         self.assertLess(err, 0.2 * err0, f"error {err:.4f} m from {err0:.4f} m")
         st = self.status
@@ -199,15 +210,18 @@ class TestTpikNode(unittest.TestCase):
         self.stream(target, 0.1, nan=True)
         # the previous valid command is still in force (tracking, not holding) ...
         self.assertEqual(self.status.state, TpikStatus.STATE_TRACKING)
+        end = time.monotonic() + 5.0  # the count arrives with the next statuses
+        while self.status.rejected_commands < rejected + 4 and time.monotonic() < end:
+            time.sleep(0.01)
         self.assertGreaterEqual(self.status.rejected_commands, rejected + 4)
         # ... and the rejected ones do not refresh its timeout
         self.stream(target, 0.3, nan=True)
-        self.assertEqual(self.status.state, TpikStatus.STATE_HOLD_STALE_COMMAND)
+        self.wait_state(TpikStatus.STATE_HOLD_STALE_COMMAND)
         self.assertGreater(time.monotonic() - t_last_valid, 0.2)
 
     def test_4_command_timeout_zeroes_velocities(self):
         self.stream(self.target(), 0.3)
-        self.wait_state(TpikStatus.STATE_HOLD_STALE_COMMAND, timeout=1.0)
+        self.wait_state(TpikStatus.STATE_HOLD_STALE_COMMAND)
         time.sleep(0.05)
         with self.lock:
             self.assertEqual(list(self.velocities[-1]), [0.0] * 8)
@@ -219,7 +233,7 @@ class TestTpikNode(unittest.TestCase):
             while time.monotonic() < end:
                 self.cmd_pub.publish(self.command(self.target(dy=0.02)))
                 time.sleep(0.02)
-            st = self.wait_state(TpikStatus.STATE_HOLD_STALE_JOINT_STATES, timeout=0.5)
+            st = self.wait_state(TpikStatus.STATE_HOLD_STALE_JOINT_STATES)
             self.assertIn("joint states", st.message)
             with self.lock:
                 self.assertEqual(list(self.velocities[-1]), [0.0] * 8)
@@ -228,8 +242,7 @@ class TestTpikNode(unittest.TestCase):
 
     def test_6_stop_service(self):
         target = self.target(dy=-0.06)
-        self.stream(target, 0.2)
-        self.assertEqual(self.status.state, TpikStatus.STATE_TRACKING)
+        self.stream_until_tracking(target)
         res = self.call(Trigger, "tpik/stop", Trigger.Request())
         self.assertTrue(res.success)
         self.stream(target, 0.05)
@@ -239,8 +252,7 @@ class TestTpikNode(unittest.TestCase):
         self.stream(target, 0.2)  # commands do not release the stop
         self.assertEqual(self.status.state, TpikStatus.STATE_STOPPED)
         self.assertTrue(self.call(Trigger, "tpik/resume", Trigger.Request()).success)
-        self.stream(target, 0.2)
-        self.assertEqual(self.status.state, TpikStatus.STATE_TRACKING)
+        self.stream_until_tracking(target)
 
     def _set(self, *params):
         req = SetParameters.Request()
@@ -268,8 +280,7 @@ class TestTpikNode(unittest.TestCase):
         (bad,) = self._set(("joints.elbow_flexion.upper", -1.0))  # upper below lower
         self.assertFalse(bad.successful)
         self.assertIn("elbow_flexion", bad.reason)
-        self.stream(self.target(), 0.2)  # still running normally
-        self.assertEqual(self.status.state, TpikStatus.STATE_TRACKING)
+        self.stream_until_tracking(self.target())  # still running normally
 
     def test_8_no_unsafe_velocity_was_ever_published(self):
         with self.lock:

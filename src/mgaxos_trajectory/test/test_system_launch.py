@@ -141,11 +141,15 @@ class TestSystem(unittest.TestCase):
     def test_2_task_command_moves_joint_states(self):
         p0 = self.handle()
         target = p0 + np.array([0.03, -0.03, 0.03])
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
+        err0 = np.linalg.norm(target - p0)
+        t0 = time.monotonic()
+        # 1.5 s of commands; up to 10 s only if a loaded host slows the loop down
+        while time.monotonic() < t0 + 1.5 or (
+                np.linalg.norm(target - self.handle()) >= 0.1 * err0
+                and time.monotonic() < t0 + 10.0):
             self.command(target)
             time.sleep(0.02)
-        err0, err = np.linalg.norm(target - p0), np.linalg.norm(target - self.handle())
+        err = np.linalg.norm(target - self.handle())
         self.assertLess(err, 0.1 * err0, f"{err:.4f} m left of {err0:.4f} m")
         st = self.status
         self.assertEqual(st.state, TpikStatus.STATE_TRACKING)
@@ -154,8 +158,8 @@ class TestSystem(unittest.TestCase):
         # NaN command rejected, then the timeout holds the arm
         rejected = st.rejected_commands
         self.command(target, nan=True)
-        self.wait(lambda: self.status.rejected_commands == rejected + 1, 2.0, "rejection")
-        self.wait(lambda: self.status.state == TpikStatus.STATE_HOLD_STALE_COMMAND, 2.0,
+        self.wait(lambda: self.status.rejected_commands == rejected + 1, 5.0, "rejection")
+        self.wait(lambda: self.status.state == TpikStatus.STATE_HOLD_STALE_COMMAND, 5.0,
                   "command timeout")
         time.sleep(0.05)
         self.assertEqual(self.velocities[-1], [0.0] * 8)
@@ -184,12 +188,12 @@ class TestSystem(unittest.TestCase):
     def test_4_generator_stop_publishes_hold(self):
         self.assertTrue(self.call("trajectory_generator/stop").success)
         self.wait(lambda: self.commands and not self.commands[-1].handle_position_active,
-                  2.0, "hold command")
-        time.sleep(0.1)
-        self.assertEqual(self.status.state, TpikStatus.STATE_TRACKING)
-        self.assertEqual(self.velocities[-1], [0.0] * 8)
+                  5.0, "hold command")
+        # the HOLD command is tracked: zero velocity, no stale-command hold
+        self.wait(lambda: self.status.state == TpikStatus.STATE_TRACKING
+                  and self.velocities[-1] == [0.0] * 8, 5.0, "tracking the hold command")
         self.assertTrue(self.call("trajectory_generator/reset").success)
-        self.wait(lambda: self.status.state == TpikStatus.STATE_HOLD_STALE_COMMAND, 2.0,
+        self.wait(lambda: self.status.state == TpikStatus.STATE_HOLD_STALE_COMMAND, 5.0,
                   "hold after reset")
 
     def test_5_tpik_stop_service(self):
@@ -201,8 +205,8 @@ class TestSystem(unittest.TestCase):
         for _ in range(10):
             self.command(target)
             time.sleep(0.02)
-        self.assertEqual(self.status.state, TpikStatus.STATE_STOPPED)
-        self.assertEqual(self.velocities[-1], [0.0] * 8)
+        self.wait(lambda: self.status.state == TpikStatus.STATE_STOPPED
+                  and self.velocities[-1] == [0.0] * 8, 5.0, "stopped at zero velocity")
         self.assertTrue(self.call("tpik/resume").success)
 
     def test_6_every_velocity_was_safe(self):
