@@ -2,7 +2,7 @@
 #
 # The handle moves forward (-y0) at 1 cm/s from 40 cm in front of the shoulder line at
 # shoulder height. The paper prints p_h = [-0.2, 0.4, 0] m; with its own frame (forward = -y0)
-# that point is behind the back, so the start is [-0.2, -0.4, 0] m (shared/paper/ERRATA.md).
+# that point is behind the back, so the start is [-0.2, -0.4, 0] m (docs/paper-reading.md).
 # "Handle axes aligned with the base frame axes" is read as the handle pointing forward with
 # its axes parallel to the base axes: R_A = [x8 y8 z8] with x8 = -y0 (forward), y8 = +x0,
 # z8 = +z0 (an identity R_h would need a ~95 deg wrist bend). phi = 0 and xi = -30 deg held.

@@ -10,8 +10,14 @@
 # Fig. 4 pose (elevation 106.2 deg, xi = -17 deg), i.e. gain 0.1224 (see rhythm.py for the
 # literature values and the variants below for other readings).
 #
-# The paper gives no speed. 5 cm/s (30 cm in 6 s, then 1 s of hold) is chosen: with it task 2
-# reaches its bound at ~3.4 s, against the paper's "about 3.5 s".
+# The paper gives no speed. 5 cm/s (30 cm in 6 s, then 1 s of hold) is chosen: with it the
+# commanded path crosses m2 = 0.02 at 3.44 s (variant no-reconstruction), against the paper's
+# "task 2 reaches its boundary at about 3.5 s".
+#
+# The paper's order (task 3 at its bound at ~1.7 s, then task 2 at ~3.5 s) is not reproduced
+# through this pose in any reading tried (docs/scenario-b.md). In case the two panels of Fig. 4
+# are the other way round, the variants type3-pose* run the same scenario through the bottom
+# (Type 3) pose; the `paper` section at the end puts them beside the paper's numbers.
 name: B
 description: >-
   Section VII-B: the handle moves up (+z0) at 5 cm/s from 20 cm below to 10 cm above the
@@ -41,6 +47,7 @@ servo:
   command_timeout: 0.1
 reference_poses:
   fig4_type2: [-17.0, 0.0, -15.0, -58.8, 90.0, 90.0, 90.0, 0.0]   # Fig. 4 (top) [deg]
+  fig4_type3: [-17.0, 0.0, -15.0, -90.0, 90.0, 90.0, 165.0, 0.0]  # Fig. 4 (bottom) [deg]
 start:
   scapula: {rhythm: true}    # the rhythm's value at the start configuration (fixed point)
   handle_position: {reference: fig4_type2, offset: [0.0, 0.0, -0.2]}
@@ -81,3 +88,34 @@ variants:
       path, i.e. where the path itself crosses the bounds.
     overrides:
       solver: {reconstruction: false}
+  - name: type3-pose
+    description: >-
+      Through the Fig. 4 bottom (Type 3) pose instead of the top one, the phi handling of the
+      chosen reading kept: 20 cm below to 10 cm above the Type 3 pose's handle position, its
+      handle rotation held, phi = -92.0 deg held, rhythm through home and the Type 3 pose.
+    overrides:
+      start:
+        handle_position: {reference: fig4_type3, offset: [0.0, 0.0, -0.2]}
+        handle_rotation: {reference: fig4_type3}
+        ik_seeds_deg: [[-17.0, 0.0, -15.0, -90.0, 90.0, 90.0, 165.0, 0.0]]
+      tasks: {scapula: {type: rhythm, through: [home, fig4_type3]}}
+  - name: type3-pose-own-phi
+    description: >-
+      As type3-pose, but phi held at the Type 3 pose's own value (-99.9 deg) instead of the
+      paper's -92.0 deg (which is the Type 2 pose's phi).
+    overrides:
+      start:
+        handle_position: {reference: fig4_type3, offset: [0.0, 0.0, -0.2]}
+        handle_rotation: {reference: fig4_type3}
+        sew_angle: {reference: fig4_type3}
+        ik_seeds_deg: [[-17.0, 0.0, -15.0, -90.0, 90.0, 90.0, 165.0, 0.0]]
+      tasks: {scapula: {type: rhythm, through: [home, fig4_type3]}}
+# What the text of Section VII-B reports (the comparison table of mgaxos-sim and docs/scenario-b.md).
+paper:
+  section: VII-B
+  bound_reached_time: [null, 3.5, 1.7, null]   # s, task order: "about 3.5 s", "about 1.7 s"
+  remarks:                   # quantities the text gives no number for
+    max_rotation_error: not given; grows from ~1.7 s
+    max_y_deviation: not given; from just after 3 s
+    task3_transition: from the start
+  compare: [type3-pose, type3-pose-own-phi]

@@ -43,6 +43,7 @@ def _short_config(tmp: Path, durations: dict[str, float], keep_variants: bool = 
         raw["duration"] = duration
         if not keep_variants:
             raw.pop("variants", None)
+            raw.pop("paper", None)  # its compare list names variants
         (d / f"scenario_{name}.yaml").write_text(yaml.safe_dump(raw))
     return d
 

@@ -162,6 +162,7 @@ def _short(name: str, duration: float, **servo) -> object:
     raw = copy.deepcopy(raw)
     raw["duration"] = duration
     raw.pop("variants", None)
+    raw.pop("paper", None)  # its compare list names variants
     raw["servo"].update(servo)
     return parse_scenario(raw, source=f"{name}-short")
 

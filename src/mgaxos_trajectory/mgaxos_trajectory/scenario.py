@@ -57,6 +57,11 @@ Schema (keys marked * are required)::
       - name: task-manipulability
         description: ...
         overrides: {solver: {manipulability_source: task}}   # see _merge_overrides
+    paper:                          # optional: what the paper reports, for the comparison
+      section: VII-B                # str
+      bound_reached_time: [null, 3.5, 1.7, null]    # s or null, TASK order
+      remarks: {max_rotation_error: "...", ...}     # text for quantities it gives no number for
+      compare: [task-manipulability]                # variants shown beside the paper
 
 A "hold" holds the task's start target. Moves start from the start target.
 
@@ -113,8 +118,9 @@ __all__ = [
 
 _TOP_KEYS = {
     "name", "description", "duration", "lengths", "solver", "servo", "reference_poses",
-    "start", "tasks", "variants",
+    "start", "tasks", "variants", "paper",
 }
+_PAPER_KEYS = {"section", "bound_reached_time", "remarks", "compare"}
 _LENGTH_KEYS = {"scapula", "upper_arm", "forearm", "hand", "allow_out_of_range"}
 _SOLVER_KEYS = {
     "dt", "gain", "priority", "manipulability_bounds", "transition_bounds",
@@ -209,6 +215,54 @@ def _bool(ctx: _Ctx, value, path: str) -> bool:
     return value
 
 
+#: Types of the scalar solver and servo fields, checked before the settings are built so that
+#: an error names the field and the value (``solver.dt: expected a number, got 'fast'``).
+#: "number+": > 0; "number0": >= 0; "int0": an integer >= 0; "bool"; "numbers2": 2 numbers;
+#: "acceleration": null, a number > 0 or a list of 8 of them; a tuple: one of these strings.
+_SOLVER_FIELD_TYPES = {
+    "dt": "number+", "gain": "number0", "singular_value_cutoff": "number+",
+    "reconstruction": "bool", "joint_limits": "bool", "velocity_limits": "bool",
+    "manipulability_source": ("projected", "task"), "sew_fade": "numbers2",
+}
+_SERVO_FIELD_TYPES = {
+    "rate_hz": "number+", "time_constant": "number0", "noise_std": "number0",
+    "velocity_noise_std": "number0", "command_timeout": "number+", "seed": "int0",
+    "max_acceleration": "acceleration",
+}
+
+
+def _check_fields(ctx: _Ctx, raw: dict, section: str, types: dict[str, Any]) -> None:
+    """Check the type (and sign) of each field of ``raw`` listed in ``types``."""
+    for key, kind in types.items():
+        if key not in raw:
+            continue
+        value, path = raw[key], f"{section}.{key}"
+        if kind == "number+":
+            _number(ctx, value, path, positive=True)
+        elif kind == "number0":
+            _number(ctx, value, path, nonnegative=True)
+        elif kind == "bool":
+            _bool(ctx, value, path)
+        elif isinstance(kind, tuple):
+            if not isinstance(value, str) or value not in kind:
+                raise ctx.error(path, f"expected one of {', '.join(kind)}, got {value!r}")
+        elif kind == "numbers2":
+            _vector(ctx, value, path, 2)
+        elif kind == "int0":
+            if value is not None and (
+                isinstance(value, bool) or not isinstance(value, int) or value < 0
+            ):
+                raise ctx.error(path, f"expected an integer >= 0 (or null), got {value!r}")
+        elif kind == "acceleration" and value is not None:
+            if isinstance(value, list):
+                if len(value) != 8:
+                    raise ctx.error(path, f"expected one number or a list of 8, got {value!r}")
+                for i, v in enumerate(value):
+                    _number(ctx, v, f"{path}[{i}]", positive=True)
+            else:
+                _number(ctx, value, path, positive=True)
+
+
 def _merge_overrides(base: dict, overrides: dict) -> dict:
     """Apply a variant's overrides: top-level mappings are merged one level deep, so
     ``{solver: {gain: 5}}`` changes one solver field and ``{tasks: {scapula: {...}}}`` or
@@ -245,6 +299,8 @@ class Scenario:
         reference_poses: named configurations [rad] (includes "home").
         start, tasks: the validated (raw) specs of the start targets and task primitives.
         variants: alternative readings (name, description, overrides).
+        paper: what the paper reports for this scenario (section, bound_reached_time,
+            remarks, compare: the variants shown beside it), or None.
         raw: the mapping the scenario was parsed from; source: file name for messages.
     """
 
@@ -259,6 +315,7 @@ class Scenario:
     start: dict[str, Any]
     tasks: dict[str, Any]
     variants: list[dict[str, Any]] = field(default_factory=list)
+    paper: dict[str, Any] | None = None
     raw: dict[str, Any] = field(default_factory=dict)
     source: str = "<scenario>"
     variant_of: str | None = None
@@ -477,6 +534,7 @@ class Scenario:
             if v["name"] == name:
                 raw = _merge_overrides(self.raw, v.get("overrides", {}))
                 raw.pop("variants", None)
+                raw.pop("paper", None)
                 raw["name"] = f"{self.name}:{name}"
                 if "description" in v:
                     raw["description"] = v["description"]
@@ -668,6 +726,43 @@ def _parse_tasks(ctx: _Ctx, raw, poses, start) -> dict:
     return out
 
 
+def _parse_paper(ctx: _Ctx, raw, variant_names: set[str]) -> dict:
+    """The ``paper`` section: what the paper reports, for the comparison table."""
+    p = _mapping(ctx, raw, "paper", _PAPER_KEYS)
+    out: dict[str, Any] = {}
+    if "section" in p:
+        if not isinstance(p["section"], str):
+            raise ctx.error("paper.section", f"expected a string, got {p['section']!r}")
+        out["section"] = p["section"]
+    times = p.get("bound_reached_time")
+    if times is not None:
+        if not isinstance(times, list) or len(times) != len(TASK_NAMES):
+            raise ctx.error(
+                "paper.bound_reached_time",
+                f"expected {len(TASK_NAMES)} values (s or null) in task order "
+                f"{list(TASK_NAMES)}, got {times!r}",
+            )
+        out["bound_reached_time"] = [
+            None if t is None else _number(ctx, t, f"paper.bound_reached_time[{i}]",
+                                           nonnegative=True, magnitude=MAX_DURATION)
+            for i, t in enumerate(times)
+        ]
+    remarks = _mapping(ctx, p.get("remarks") or {}, "paper.remarks")
+    for key, text in remarks.items():
+        if not isinstance(text, str):
+            raise ctx.error(f"paper.remarks.{key}", f"expected a string, got {text!r}")
+    out["remarks"] = dict(remarks)
+    compare = p.get("compare") or []
+    if not isinstance(compare, list):
+        raise ctx.error("paper.compare", f"expected a list of variant names, got {compare!r}")
+    for i, n in enumerate(compare):
+        if not isinstance(n, str) or n not in variant_names:
+            raise ctx.error(f"paper.compare[{i}]",
+                            f"no variant named {n!r} ({sorted(variant_names)})")
+    out["compare"] = list(compare)
+    return out
+
+
 def parse_scenario(raw, source: str = "<scenario>") -> Scenario:
     """Validate a scenario mapping (as loaded from YAML) and build a :class:`Scenario`.
 
@@ -700,6 +795,7 @@ def parse_scenario(raw, source: str = "<scenario>") -> Scenario:
     allow = _bool(ctx, lraw.get("allow_out_of_range", False), "lengths.allow_out_of_range")
 
     sraw = dict(_mapping(ctx, data.get("solver") or {}, "solver", _SOLVER_KEYS))
+    _check_fields(ctx, sraw, "solver", _SOLVER_FIELD_TYPES)
     for key in ("priority", "manipulability_bounds", "transition_bounds", "sew_fade"):
         if key in sraw:
             if not isinstance(sraw[key], list):
@@ -733,6 +829,7 @@ def parse_scenario(raw, source: str = "<scenario>") -> Scenario:
         )
 
     vraw = dict(_mapping(ctx, data.get("servo") or {}, "servo", _SERVO_KEYS))
+    _check_fields(ctx, vraw, "servo", _SERVO_FIELD_TYPES)
     if isinstance(vraw.get("max_acceleration"), list):
         vraw["max_acceleration"] = tuple(vraw["max_acceleration"])
     try:
@@ -756,9 +853,11 @@ def parse_scenario(raw, source: str = "<scenario>") -> Scenario:
             raise ctx.error(f"{path}.name", f"expected a new non-empty name, got {vname!r}")
         seen.add(vname)
         if "overrides" in v:
-            ov = _mapping(ctx, v["overrides"], f"{path}.overrides", _TOP_KEYS - {"variants"})
+            ov = _mapping(ctx, v["overrides"], f"{path}.overrides",
+                          _TOP_KEYS - {"variants", "paper"})
             if "name" in ov:
                 raise ctx.error(f"{path}.overrides.name", "a variant cannot rename the scenario")
+    paper = _parse_paper(ctx, data["paper"], seen) if data.get("paper") is not None else None
     sc = Scenario(
         name=name.strip(),
         description=description.strip(),
@@ -771,6 +870,7 @@ def parse_scenario(raw, source: str = "<scenario>") -> Scenario:
         start=start,
         tasks=tasks,
         variants=[dict(v) for v in variants],
+        paper=paper,
         raw=copy.deepcopy(data),
         source=source,
     )
