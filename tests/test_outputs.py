@@ -18,6 +18,8 @@ import yaml
 from mgaxos_kinematics.dh import JOINT_NAMES
 from mgaxos_trajectory import outputs
 from mgaxos_trajectory.outputs import CSV_COLUMNS, find_msg_dir
+from mgaxos_trajectory.plots import SCENARIO_FIGURES
+from mgaxos_trajectory.runner import SUMMARY_FIELDS
 from mgaxos_trajectory.simulate import find_config_dir, main, run_and_write
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -26,12 +28,13 @@ SUMMARY_KEYS = {
     "max_joint_speed", "max_position_error", "max_rotation_error", "max_sew_error",
     "max_sew_deviation",
 }
-PLOTS = ("handle_position.png", "manipulability.png", "rotation_sew.png", "stick_figure.png")
+PLOTS = tuple(SCENARIO_FIGURES)
 REQUIRED_COLUMNS = (
     ["t"] + [f"q{i}" for i in range(1, 9)] + [f"qd{i}" for i in range(1, 9)]
     + ["px", "py", "pz", "px_cmd", "py_cmd", "pz_cmd", "rot_err", "phi", "xi"]
     + [f"m{i}" for i in range(1, 5)] + [f"recon{i}" for i in range(1, 5)]
     + ["phi_cmd", "xi_cmd", "w1", "w2", "w3", "w4", "vscale"]
+    + ["ex", "ey", "ez", "phi_err", "xi_err"]
 )
 
 
@@ -68,6 +71,66 @@ def test_folder_contents(written, name):
         assert (folder / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (folder / "bag" / "metadata.yaml").is_file()
     assert ((folder / "variants.png").is_file()) == (name == "B")
+    assert ((folder / "paper_comparison.png").is_file()) == (name == "B")
+
+
+def test_index_html_shows_every_figure_and_the_tables(written):
+    from html.parser import HTMLParser
+
+    page = (written / "index.html").read_text(encoding="utf-8")
+
+    class Images(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.srcs: list[str] = []
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "img":
+                self.srcs.append(dict(attrs)["src"])
+
+    parser = Images()
+    parser.feed(page)
+    pngs = sorted(str(p.relative_to(written)) for p in written.glob("*/*.png"))
+    assert sorted(parser.srcs) == pngs and len(pngs) == 2 * len(PLOTS) + 2
+    for name in ("A", "B"):
+        assert f"Scenario {name}</h2>" in page
+    # B's comparison with the paper, its readings, every summary field explained
+    assert "Beside the paper" in page and "type3-pose-own-phi" in page
+    assert "paper (Section VII-B)" in page
+    for key in SUMMARY_FIELDS:
+        assert f"<td>{key}</td>" in page
+
+
+def test_every_summary_field_is_documented(written):
+    for name in ("A", "B"):
+        s = json.loads((written / name / "summary.json").read_text())
+        assert set(s) <= set(SUMMARY_FIELDS), set(s) - set(SUMMARY_FIELDS)
+    conditional = {"variants", "paper_comparison"}
+    assert set(SUMMARY_FIELDS) - conditional <= set(s)
+    assert conditional <= set(s)  # B has both
+    for unit, meaning in SUMMARY_FIELDS.values():
+        assert unit and meaning
+    # A's 0.15 m position error is explained where the field is
+    assert "past the reachable boundary" in SUMMARY_FIELDS["max_position_error"][1]
+
+
+def test_paper_comparison_rows(written):
+    s = json.loads((written / "B" / "summary.json").read_text())
+    rows = s["paper_comparison"]["rows"]
+    assert [r["reading"] for r in rows] == ["paper", "chosen", "type3-pose",
+                                            "type3-pose-own-phi"]
+    assert rows[0]["t3_s"] == 1.7 and rows[0]["t2_s"] == 3.5
+    chosen = rows[1]
+    assert chosen["t2_s"] == s["bound_reached_time"][1]
+    assert chosen["max_y_deviation"] == s["max_position_error_xyz"][1]
+    assert chosen["max_rotation_error"] == s["max_rotation_error"]
+    by_name = {v["name"]: v for v in s["variants"]}
+    for r in rows[2:]:
+        v = by_name[r["reading"]]
+        assert r["t3_s"] == v["bound_reached_time"][2]
+        assert r["min_m3_ratio"] == v["min_manipulability_ratio"][2]
+        # through the Type 3 pose the handle starts elsewhere than through the Type 2 pose
+        assert v["start_q_deg"] != s["start_q_deg"]
 
 
 @pytest.mark.parametrize("name", ["A", "B"])
@@ -107,6 +170,12 @@ def test_csv_columns_and_rows(written, name):
     assert np.max(np.abs(np.column_stack([col[f"qd{i}"] for i in range(1, 9)]))) == \
         pytest.approx(s["max_joint_speed"])
     assert set(np.unique(col["recon2"])) <= {0.0, 1.0}
+    for a in "xyz":
+        np.testing.assert_allclose(col[f"e{a}"], col[f"p{a}_cmd"] - col[f"p{a}"], atol=1e-9)
+    np.testing.assert_allclose(col["xi_err"], col["xi_cmd"] - col["xi"], atol=1e-9)
+    wrapped = (col["phi_cmd"] - col["phi"] + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(col["phi_err"], wrapped, atol=1e-9)
+    assert np.max(np.abs(col["ey"])) == pytest.approx(s["max_position_error_xyz"][1], rel=1e-6)
     text = (written / name / "columns.txt").read_text()
     for n, unit, _ in CSV_COLUMNS:
         assert f"{n} " in text and f"[{unit}]" in text
@@ -188,3 +257,63 @@ def test_run_and_write_without_variants(tmp_path):
     s = run_and_write(load_scenario("B", config), tmp_path / "o", plots=False, bag=False,
                       variants=False, quiet=True)
     assert "variants" not in s and s["steps"] == 30
+
+
+def test_cli_scenario_given_as_a_path(tmp_path, capsys):
+    config = _short_config(tmp_path, {"A": 0.3}, keep_variants=False)
+    missing = tmp_path / "x.yaml"
+    assert main(["--scenario", str(missing), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert f"--scenario {missing}: no such file" in err and "scenario_/" not in err
+    out = tmp_path / "o"
+    assert main(["--scenario", str(config / "scenario_A.yaml"), "--out", str(out), "--no-bag",
+                 "--no-plots", "--quiet"]) == 0
+    assert (out / "A" / "summary.json").is_file() and (out / "index.html").is_file()
+
+
+@pytest.mark.parametrize("case", ["out-is-a-file", "out-under-a-file", "folder-is-a-file"])
+def test_cli_unusable_out_is_one_line_and_no_results_line(tmp_path, capsys, case):
+    config = _short_config(tmp_path, {"A": 0.3}, keep_variants=False)
+    a_file = tmp_path / "README.md"
+    a_file.write_text("not a directory\n")
+    out = {"out-is-a-file": a_file, "out-under-a-file": a_file / "sub",
+           "folder-is-a-file": tmp_path / "res"}[case]
+    if case == "folder-is-a-file":
+        out.mkdir()
+        (out / "A").write_text("a file where the results of A go\n")
+    code = main(["--scenario", "A", "--config-dir", str(config), "--out", str(out),
+                 "--no-bag", "--no-plots"])
+    cap = capsys.readouterr()
+    assert code == 2
+    assert cap.err.startswith("mgaxos-sim: error: ") and cap.err.count("\n") == 1
+    assert str(out if case != "folder-is-a-file" else out / "A") in cap.err
+    assert "results are in" not in cap.out and "== scenario" not in cap.out  # nothing ran
+    assert a_file.read_text() == "not a directory\n"
+
+
+def test_cli_failed_write_never_says_where_the_results_are(tmp_path, capsys, monkeypatch):
+    from mgaxos_trajectory import simulate
+
+    config = _short_config(tmp_path, {"A": 0.3}, keep_variants=False)
+
+    def disk_full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(simulate, "write_csv", disk_full)
+    code = main(["--scenario", "A", "--config-dir", str(config), "--out", str(tmp_path / "o"),
+                 "--no-bag", "--no-plots"])
+    cap = capsys.readouterr()
+    assert code == 1
+    assert "No space left on device" in cap.err and "incomplete" in cap.err
+    assert "results are in" not in cap.out and "Traceback" not in cap.err
+
+
+def test_cli_bad_field_names_the_field_and_the_value(tmp_path, capsys):
+    config = _short_config(tmp_path, {"A": 0.3}, keep_variants=False)
+    raw = yaml.safe_load((config / "scenario_A.yaml").read_text())
+    raw["solver"]["dt"] = "fast"
+    (config / "scenario_A.yaml").write_text(yaml.safe_dump(raw))
+    assert main(["--scenario", "A", "--config-dir", str(config), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "solver.dt: expected a number, got 'fast'" in err and err.count("\n") == 1

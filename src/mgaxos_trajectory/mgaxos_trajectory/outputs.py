@@ -1,23 +1,25 @@
-"""Outputs of a run: CSV log, PNG plots, summary.json and a ROS 2 bag.
+"""Outputs of a run: CSV log, PNG figures, summary.json, a ROS 2 bag and the run's report.
 
-Layout of one scenario folder ``DIR/<scenario>/`` (a contract, see issue 4):
+Layout of one scenario folder ``DIR/<scenario>/``:
 
 =========================  ===================================================================
 ``log.csv``                one row per control step, columns in :data:`CSV_COLUMNS`
 ``columns.txt``            the column list with units and meanings
-``summary.json``           :func:`mgaxos_trajectory.runner.summarize` (contract keys and more)
-``handle_position.png``    handle position, actual and commanded (paper Figs. 9 and 11)
-``manipulability.png``     m_1..m_4 with their bounds and transition regions (Figs. 10, 13)
-``rotation_sew.png``       handle rotation magnitude, SEW angle, scapula angle (Fig. 12)
-``stick_figure.png``       the arm at the start, at the first boundary contact and at the end,
-                           front and side views
+``summary.json``           :func:`mgaxos_trajectory.runner.summarize`; every field, with its
+                           unit and meaning, in :data:`mgaxos_trajectory.runner.SUMMARY_FIELDS`
+``*.png``                  the figures of :data:`mgaxos_trajectory.plots.SCENARIO_FIGURES`
+                           (paper Figs. 9-13, task errors, joint angles, stick figure)
 ``bag/``                   rosbag2 (MCAP storage, Jazzy types): ``/joint_states``,
                            ``/mgaxos/task_command``, ``/mgaxos/tpik_status``
-``variants.png/json``      only for scenarios with variants (other readings of the paper)
+``variants.png``           only for scenarios with variants (other readings of the paper)
+``paper_comparison.png``   only for scenarios with a ``paper`` section: readings vs the paper
 =========================  ===================================================================
 
-Units: s, m, rad in files (plots label degrees where used); base frame 0 (z0 up, -y0
-forward, right arm at x < 0). matplotlib is used with the Agg backend (no display needed).
+and ``DIR/index.html`` (:mod:`mgaxos_trajectory.report`): every scenario of ``DIR`` on one
+page, summary tables and figures.
+
+Units: s, m, rad in files (plots label degrees and millimetres where used); base frame 0 (z0
+up, -y0 forward, right arm at x < 0).
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ from mgaxos_kinematics import so3
 from mgaxos_kinematics.dh import JOINT_NAMES
 from mgaxos_kinematics.tasks import TASK_NAMES
 
-from .runner import RunLog, first_contact_index
+from .plots import plot_all, plot_paper_comparison, plot_variants
+from .runner import MANIPULABILITY_UNITS, RunLog
 
 __all__ = [
     "BAG_TOPICS",
@@ -44,6 +47,7 @@ __all__ = [
     "BagError",
     "find_msg_dir",
     "plot_all",
+    "plot_paper_comparison",
     "plot_variants",
     "write_bag",
     "write_csv",
@@ -61,19 +65,22 @@ CSV_COLUMNS: list[tuple[str, str, str]] = (
     + [(f"p{a}", "m", f"handle position {a}0 (forward kinematics of q)") for a in "xyz"]
     + [(f"p{a}_cmd", "m", f"commanded handle position {a}0") for a in "xyz"]
     + [(f"v{a}_cmd", "m/s", f"commanded handle velocity {a}0 (feed-forward)") for a in "xyz"]
+    + [(f"e{a}", "m", f"handle position error p{a}_cmd - p{a}") for a in "xyz"]
     + [
         ("rot_err", "rad", "handle rotation error |log(R_cmd R^T)|"),
         ("rot_mag", "rad", "magnitude of the handle angle-axis rotation vector |log(R)| "
          "(Fig. 12)"),
         ("rot_mag_cmd", "rad", "same, commanded rotation"),
         ("phi", "rad", "SEW angle (reference v = -z0), NaN where undefined"),
+        ("phi_err", "rad", "SEW angle error wrap(phi_cmd - phi)"),
         ("phi_cmd", "rad", "commanded SEW angle"),
         ("xi", "rad", "scapula elevation xi = theta_1"),
         ("xi_cmd", "rad", "commanded scapula elevation"),
+        ("xi_err", "rad", "scapula error xi_cmd - xi"),
         ("elevation", "rad", "upper-arm elevation: angle of E - S from -z0"),
     ]
-    + [(f"m{i}", "-", f"manipulability of task {i} ({n}), m2 in m^3") for i, n in
-       enumerate(TASK_NAMES, 1)]
+    + [(f"m{i}", u, f"manipulability of task {i} ({n})") for i, (n, u) in
+       enumerate(zip(TASK_NAMES, MANIPULABILITY_UNITS, strict=True), 1)]
     + [(f"recon{i}", "0/1", f"task {i} reconstructed to protect its own bound")
        for i in range(1, 5)]
     + [(f"w{i}", "-", f"task {i} weight (0 inactive, SEW fade in (0, 1))") for i in range(1, 5)]
@@ -117,8 +124,9 @@ def csv_table(log: RunLog) -> np.ndarray:
     bits = (log.joint_limited.astype(np.int64) << np.arange(8)).sum(axis=1)
     cols = [
         log.t[:, None], log.q, log.qd_cmd, log.q_meas, log.p, log.p_cmd, log.v_cmd,
-        rot_err[:, None], rot_mag[:, None], rot_cmd[:, None], log.phi[:, None],
-        log.phi_cmd[:, None], log.q[:, :1], log.xi_cmd[:, None], log.elevation[:, None],
+        log.p_cmd - log.p, rot_err[:, None], rot_mag[:, None], rot_cmd[:, None],
+        log.phi[:, None], log.sew_error()[:, None], log.phi_cmd[:, None], log.q[:, :1],
+        log.xi_cmd[:, None], (log.xi_cmd - log.q[:, 0])[:, None], log.elevation[:, None],
         log.m, log.recon.astype(float), log.weights, log.err_norm, log.vscale[:, None],
         bits[:, None].astype(float), log.ok[:, None].astype(float), log.solve_time[:, None],
     ]
@@ -167,193 +175,6 @@ def write_summary(summary: dict, path: Path) -> Path:
         encoding="utf-8",
     )
     return path
-
-
-# --------------------------------------------------------------------------- plots
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _mark_times(ax, log: RunLog, summary: dict | None) -> None:
-    if not summary:
-        return
-    for i, t in enumerate(summary.get("bound_reached_time", [])):
-        if t is not None:
-            ax.axvline(t, color=f"C{i + 3}", lw=0.8, ls=":")
-            ax.annotate(f"m{i + 1} at bound", (t, 1.0), xycoords=("data", "axes fraction"),
-                        rotation=90, va="top", ha="right", fontsize=7, color=f"C{i + 3}")
-
-
-def plot_handle_position(log: RunLog, path: Path, summary: dict | None = None) -> Path:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for j, a in enumerate("xyz"):
-        ax.plot(log.t, log.p[:, j], color=f"C{j}", label=f"p{a}")
-        ax.plot(log.t, log.p_cmd[:, j], color=f"C{j}", ls="--", lw=0.9, label=f"p{a} cmd")
-    _mark_times(ax, log, summary)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("handle position [m] (base frame 0)")
-    ax.set_title(f"Scenario {log.scenario.name}: handle position")
-    ax.grid(alpha=0.3)
-    ax.legend(ncol=3, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
-
-
-def plot_manipulability(log: RunLog, path: Path, summary: dict | None = None) -> Path:
-    plt = _plt()
-    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
-    bounds, widths = log.bounds, log.transition_bounds
-    for i, ax in enumerate(axes):
-        ax.plot(log.t, log.m[:, i], color=f"C{i}", label=f"m{i + 1} ({TASK_NAMES[i]})")
-        if bounds[i] > 0.0:
-            ax.axhline(bounds[i], color="r", ls="--", lw=0.9, label=f"bound {bounds[i]:g}")
-            if widths[i] > 0.0:
-                ax.axhspan(bounds[i], bounds[i] + widths[i], color="orange", alpha=0.15,
-                           label="transition region")
-        rec = log.recon[:, i]
-        if rec.any():
-            ax.fill_between(log.t, 0, 1, where=rec, transform=ax.get_xaxis_transform(),
-                            color="gray", alpha=0.15, label="reconstructing")
-        ax.set_ylabel(f"m{i + 1}")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-        lo = np.nanmin(log.m[:, i]) if np.isfinite(log.m[:, i]).any() else 0.0
-        hi = np.nanmax(log.m[:, i]) if np.isfinite(log.m[:, i]).any() else 1.0
-        top = max(hi, bounds[i] + widths[i]) * 1.1
-        ax.set_ylim(min(0.0, lo), top if top > 0 else 1.0)
-    _mark_times(axes[0], log, summary)
-    axes[-1].set_xlabel("time [s]")
-    axes[0].set_title(f"Scenario {log.scenario.name}: manipulability indices "
-                      f"({log.scenario.solver.manipulability_source} Jacobians)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
-
-
-def plot_rotation_sew(log: RunLog, path: Path, summary: dict | None = None) -> Path:
-    plt = _plt()
-    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-    d = np.degrees
-    ax = axes[0]
-    ax.plot(log.t, d(log.rotation_magnitude()), label="|log R_h|")
-    if log.active[2]:
-        ax.plot(log.t, d(log.rotation_magnitude(True)), ls="--", label="commanded")
-        ax2 = ax.twinx()
-        ax2.plot(log.t, d(log.rotation_error()), color="C3", lw=0.8, label="error")
-        ax2.set_ylabel("rotation error [deg]", color="C3")
-    ax.set_ylabel("handle rotation [deg]")
-    ax.legend(fontsize=8, loc="upper left")
-    ax = axes[1]
-    ax.plot(log.t, d(log.phi), label="phi")
-    ax.plot(log.t, d(log.phi_cmd), ls="--", label="phi cmd")
-    ax.set_ylabel("SEW angle [deg]")
-    ax.legend(fontsize=8)
-    ax = axes[2]
-    ax.plot(log.t, d(log.q[:, 0]), label="xi")
-    ax.plot(log.t, d(log.xi_cmd), ls="--", label="xi cmd")
-    ax.plot(log.t, d(log.elevation) / 10.0, lw=0.8, label="upper-arm elevation / 10")
-    ax.set_ylabel("scapula [deg]")
-    ax.legend(fontsize=8)
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    _mark_times(axes[0], log, summary)
-    axes[-1].set_xlabel("time [s]")
-    axes[0].set_title(f"Scenario {log.scenario.name}: handle rotation, SEW and scapula angles")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
-
-
-def plot_stick_figure(log: RunLog, path: Path, summary: dict | None = None) -> Path:
-    """Front view (x0 right, z0 up, seen from the front) and side view (forward -y0 to the
-    right, z0 up) of base B, scapula link B-S, upper arm S-E, forearm E-W, hand W-o8-handle."""
-    plt = _plt()
-    k_contact = first_contact_index(log)
-    frames = [(0, "start"), (k_contact, "first boundary contact"), (log.n - 1, "end")]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 5))
-    views = [
-        (0, 1.0, "x0 [m]", "front view (from the front)"),
-        (1, -1.0, "forward -y0 [m]", "side view (from the right)"),
-    ]
-    for ax, (comp, sign, xlabel, title) in zip(axes, views, strict=True):
-        ax.plot(sign * log.p[:, comp], log.p[:, 2], color="k", lw=0.6, alpha=0.5,
-                label="handle path")
-        ax.plot(sign * log.p_cmd[:, comp], log.p_cmd[:, 2], color="k", lw=0.6, ls=":",
-                alpha=0.5, label="commanded path")
-        for c, (k, name) in enumerate(frames):
-            P = log.points[k]
-            x, z = sign * P[:, comp], P[:, 2]
-            ax.plot(x[:2], z[:2], color=f"C{c}", lw=3, alpha=0.5)  # scapula link B-S
-            ax.plot(x[1:], z[1:], ["-o", "--s", ":^"][c], color=f"C{c}", ms=4,
-                    label=f"{name} (t = {log.t[k]:.2f} s)")
-        P0 = log.points[0]
-        for lbl, idx in (("B", 0), ("S", 1), ("E", 2), ("W", 3), ("H", 5)):
-            ax.annotate(lbl, (sign * P0[idx, comp], P0[idx, 2]), fontsize=8,
-                        xytext=(3, 3), textcoords="offset points")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel("z0 (up) [m]")
-        ax.set_title(title)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="best")
-    fig.suptitle(f"Scenario {log.scenario.name}: arm (B base, S shoulder, E elbow, W wrist, "
-                 "H handle)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
-
-
-def plot_all(log: RunLog, folder: Path, summary: dict | None = None) -> list[Path]:
-    """The four standard plots of a run into ``folder``."""
-    folder = Path(folder)
-    return [
-        plot_handle_position(log, folder / "handle_position.png", summary),
-        plot_manipulability(log, folder / "manipulability.png", summary),
-        plot_rotation_sew(log, folder / "rotation_sew.png", summary),
-        plot_stick_figure(log, folder / "stick_figure.png", summary),
-    ]
-
-
-def plot_variants(main: RunLog, variants: list[tuple[str, RunLog]], path: Path) -> Path:
-    """m_2..m_4 of the main run and of each variant (other readings), with the bounds, and
-    the handle's deviation from the commanded path."""
-    plt = _plt()
-    runs = [(f"{main.scenario.name} (chosen)", main), *variants]
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
-    for c, (name, log) in enumerate(runs):
-        style = {"color": f"C{c}", "lw": 2.0 if c == 0 else 1.0}
-        for r, i in enumerate((1, 2, 3)):
-            axes[r].plot(log.t, log.m[:, i], label=name, **style)
-        dev = np.linalg.norm(log.p - log.p_cmd, axis=1)
-        axes[3].plot(log.t, dev, label=name, **style)
-    for r, i in enumerate((1, 2, 3)):
-        b = main.bounds[i]
-        if b > 0:
-            axes[r].axhline(b, color="r", ls="--", lw=0.9)
-            axes[r].axhspan(b, b + main.transition_bounds[i], color="orange", alpha=0.12)
-        axes[r].set_ylabel(f"m{i + 1}")
-        axes[r].grid(alpha=0.3)
-    axes[3].set_ylabel("|p - p_cmd| [m]")
-    axes[3].grid(alpha=0.3)
-    axes[3].set_xlabel("time [s]")
-    axes[0].legend(fontsize=7, loc="best")
-    axes[0].set_title(f"Scenario {main.scenario.name}: m_i under other readings "
-                      "(dashed: bound, shaded: transition region)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
 
 
 # --------------------------------------------------------------------------- bag

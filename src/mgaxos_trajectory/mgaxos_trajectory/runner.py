@@ -30,7 +30,15 @@ from mgaxos_servo_sim.servo import ServoSimulator
 from .primitives import Trajectory
 from .scenario import Scenario, StartState
 
-__all__ = ["BOUND_TOLERANCE", "RunLog", "first_contact_index", "run_scenario", "summarize"]
+__all__ = [
+    "BOUND_TOLERANCE",
+    "MANIPULABILITY_UNITS",
+    "SUMMARY_FIELDS",
+    "RunLog",
+    "first_contact_index",
+    "run_scenario",
+    "summarize",
+]
 
 #: m_i counts as having "reached" its bound m_bar_i when m_i <= BOUND_TOLERANCE * m_bar_i.
 #: 2 %: the solver blends reconstruction in smoothly over the transition region, so m_i
@@ -40,6 +48,10 @@ __all__ = ["BOUND_TOLERANCE", "RunLog", "first_contact_index", "run_scenario", "
 BOUND_TOLERANCE = 1.02
 #: Extra tolerances reported in the summary.
 REPORTED_TOLERANCES = (1.001, 1.01, 1.02, 1.05)
+#: Units of m_i in TASK_NAMES order: the position Jacobian is in m per rad, so m2 =
+#: sqrt(det(J J^T)) of its 3 rows is in m^3; the scapula, rotation and SEW rows are in rad per
+#: rad, so m1, m3 and m4 are dimensionless.
+MANIPULABILITY_UNITS = ("-", "m^3", "-", "-")
 
 _NT = len(TASK_NAMES)
 
@@ -320,16 +332,68 @@ def _nanmin(x) -> float | None:
     return float(np.min(x)) if x.size else None
 
 
-def summarize(log: RunLog) -> dict:
-    """The summary.json contract of one run (plus a few extra keys).
+#: Every field of ``summary.json``: name -> (unit, meaning). "4 values" are in TASK order
+#: (scapula, position, rotation, sew); null stands for "never", "no bound" or "not commanded".
+#: The last three are added by ``mgaxos-sim`` (:func:`mgaxos_trajectory.simulate.run_and_write`).
+SUMMARY_FIELDS: dict[str, tuple[str, str]] = {
+    "scenario": ("-", "scenario name"),
+    "description": ("-", "scenario description (from the YAML file)"),
+    "steps": ("-", "number of control steps"),
+    "dt": ("s", "control period (0.01 s: the paper's 100 Hz)"),
+    "duration_s": ("s", "simulated time, steps x dt"),
+    "wall_time_s": ("s", "wall time of the control loop alone (no set-up, no outputs)"),
+    "wall_time_per_step_us": ("us", "wall_time_s / steps"),
+    "solver_time_per_step_us": ("us", "mean wall time of one TPIK solver step"),
+    "task_names": ("-", "the task order of every 4-value list"),
+    "manipulability_bounds": ("m_i units", "m_bar_i, 4 values (0 = no bound; m2 in m^3, "
+                              "the others dimensionless)"),
+    "transition_bounds": ("m_i units", "width of the transition region above each bound, "
+                          "4 values"),
+    "manipulability_source": ("-", "'projected' (m_i of J_i N_(i-1)) or 'task' (of J_i)"),
+    "bound_tolerance": ("-", "m_i counts as at its bound when m_i <= bound_tolerance m_bar_i"),
+    "bound_reached_time": ("s", "first time m_i <= bound_tolerance m_bar_i, 4 values"),
+    "bound_reached_time_by_tolerance": ("s", "the same for the tolerances 1.001, 1.01, 1.02, "
+                                        "1.05 (keys), 4 values each"),
+    "transition_entered_time": ("s", "first time m_i <= m_bar_i + transition width (the "
+                                "transition region, where reconstruction begins), 4 values"),
+    "min_manipulability_ratio": ("-", "min over the run of m_i / m_bar_i, 4 values (1 = at "
+                                 "the bound)"),
+    "max_joint_speed": ("rad/s", "largest commanded joint speed |qd_j| (limit 1 rad/s)"),
+    "max_joint_speed_ratio": ("-", "largest |qd_j| / velocity limit_j"),
+    "max_position_error": ("m", "largest |p_cmd - p| of the handle. Scenario A: about "
+                           "0.15 m, as expected: its command runs on at 1 cm/s to y0 = "
+                           "-0.85 m, past the reachable boundary, where the handle stops "
+                           "(y0 ~ -0.70 m)"),
+    "max_position_error_xyz": ("m", "largest |p_cmd - p| per component x0, y0, z0 (B: the "
+                               "y value is the paper's y deviation)"),
+    "max_rotation_error": ("rad", "largest handle rotation error |log(R_cmd R^T)|"),
+    "max_sew_error": ("rad", "largest |wrap(phi_cmd - phi)|"),
+    "max_sew_deviation": ("rad", "largest |wrap(phi - initial_sew_angle)|"),
+    "initial_sew_angle": ("rad", "phi at the start (the start target, else the start pose)"),
+    "start_q_deg": ("deg", "start configuration (from the start targets by IK), 8 joints"),
+    "start_handle_position": ("m", "handle position at the start, base frame 0"),
+    "final_handle_position": ("m", "handle position at the last step, base frame 0"),
+    "joint_limited_steps": ("-", "steps with at least one joint locked at a hard stop"),
+    "velocity_scaled_steps": ("-", "steps whose joint velocities were scaled to the limits"),
+    "rejected_steps": ("-", "steps whose inputs the solver refused (zero velocity)"),
+    "all_finite": ("-", "true if every commanded velocity, joint and handle position is "
+                   "finite"),
+    "solver_errors": ("-", "the solver's first 20 refusal messages"),
+    "variants": ("-", "per alternative reading (scenarios with variants): name, description "
+                 "and its bound_reached_time, transition_entered_time, "
+                 "min_manipulability_ratio, max_* errors and start_q_deg as above"),
+    "paper_comparison": ("-", "scenarios with a paper section: rows (paper, chosen reading, "
+                         "compared variants) of the table in docs/scenario-b.md: t3_s, t2_s, "
+                         "task3_transition_s [s], max_rotation_error [rad], max_y_deviation "
+                         "[m], min_m2_ratio, min_m3_ratio"),
+    "output_time_s": ("s", "wall time spent writing the CSV, figures and bag"),
+}
 
-    Contract keys: ``steps``, ``wall_time_s`` (control loop only), ``bound_reached_time``
-    (4 values in TASK order: first t with m_i <= BOUND_TOLERANCE m_bar_i, or null),
-    ``min_manipulability_ratio`` (4 values: min m_i / m_bar_i, null without a bound),
-    ``max_joint_speed`` [rad/s] (commanded), ``max_position_error`` [m],
-    ``max_rotation_error`` [rad], ``max_sew_error`` [rad], ``max_sew_deviation`` [rad, from
-    the scenario's initial phi].
-    """
+
+def summarize(log: RunLog) -> dict:
+    """The ``summary.json`` fields of one run; each is documented in :data:`SUMMARY_FIELDS`
+    (unit, meaning). ``variants``, ``paper_comparison`` and ``output_time_s`` are added by
+    ``mgaxos-sim``."""
     sc = log.scenario
     bounds = log.bounds
     idx = log.bound_reached_index()
@@ -377,6 +441,10 @@ def summarize(log: RunLog) -> dict:
         "max_joint_speed": float(np.max(np.abs(log.qd_cmd))),
         "max_joint_speed_ratio": float(np.max(np.abs(log.qd_cmd) / vmax)),
         "max_position_error": _nanmax(pos_err),
+        "max_position_error_xyz": (
+            [_nanmax(np.abs(log.p_cmd[:, j] - log.p[:, j])) for j in range(3)]
+            if log.active[1] else [None, None, None]
+        ),
         "max_rotation_error": _nanmax(rot_err),
         "max_sew_error": _nanmax(sew_err),
         "max_sew_deviation": _nanmax(dev),

@@ -4,8 +4,12 @@
         [--config-dir DIR] [--no-bag] [--no-plots] [--no-variants] [--quiet]
 
 For each scenario it writes ``DIR/<scenario>/`` (see :mod:`mgaxos_trajectory.outputs` for the
-files) and prints where everything is. Exit status: 0 on success, 2 for a bad scenario or
-command line, 1 if an output could not be written.
+files), then ``DIR/index.html`` (:mod:`mgaxos_trajectory.report`), and prints where everything
+is. ``--scenario`` takes a name, ``all`` or the path of a scenario file (anything with a path
+separator or ending in .yaml/.yml is a path). Exit status: 0 on success; 2 for a bad scenario
+or command line, including an ``--out`` that is a file, cannot be created or is not writable
+(checked before anything runs); 1 if an output could not be written (then it says which, and
+not where the results are).
 
 The scenario files are looked up in, first match wins: ``--config-dir``; the environment
 variable ``MGAXOS_CONFIG_DIR``; the repository's ``config/`` when running from a source
@@ -21,11 +25,27 @@ import sys
 import time
 from pathlib import Path
 
-from .outputs import BagError, plot_all, plot_variants, write_bag, write_csv, write_summary
+from .outputs import (
+    BagError,
+    plot_all,
+    plot_paper_comparison,
+    plot_variants,
+    write_bag,
+    write_csv,
+    write_summary,
+)
+from .report import comparison_table, text_table, write_index
 from .runner import BOUND_TOLERANCE, run_scenario, summarize
 from .scenario import ScenarioError, available_scenarios, load_scenario
 
-__all__ = ["find_config_dir", "main", "run_and_write"]
+__all__ = [
+    "OutputDirError",
+    "check_out_dir",
+    "find_config_dir",
+    "main",
+    "paper_comparison",
+    "run_and_write",
+]
 
 ENV_CONFIG_DIR = "MGAXOS_CONFIG_DIR"
 
@@ -79,6 +99,48 @@ def _say(quiet: bool, *args) -> None:
         print(*args, flush=True)
 
 
+class OutputDirError(ValueError):
+    """The output directory cannot hold the results (named in the message)."""
+
+
+#: The summary fields copied into each variant's row of ``summary["variants"]``.
+VARIANT_FIELDS = (
+    "bound_reached_time", "transition_entered_time", "min_manipulability_ratio",
+    "max_position_error", "max_position_error_xyz", "max_rotation_error", "max_sew_error",
+    "max_sew_deviation", "joint_limited_steps", "start_q_deg",
+)
+
+
+def _comparison_row(reading: str, description: str, s: dict) -> dict:
+    return {
+        "reading": reading,
+        "description": description,
+        "t3_s": s["bound_reached_time"][2],
+        "t2_s": s["bound_reached_time"][1],
+        "task3_transition_s": s["transition_entered_time"][2],
+        "max_rotation_error": s["max_rotation_error"],
+        "max_y_deviation": s["max_position_error_xyz"][1],
+        "min_m2_ratio": s["min_manipulability_ratio"][1],
+        "min_m3_ratio": s["min_manipulability_ratio"][2],
+    }
+
+
+def paper_comparison(scenario, summary: dict) -> dict:
+    """The ``paper_comparison`` entry: the paper's row (its numbers and remarks), the chosen
+    reading and each variant of ``paper.compare`` (from ``summary["variants"]``)."""
+    paper = scenario.paper
+    times = paper.get("bound_reached_time") or [None] * 4
+    rows = [{"reading": "paper", "t3_s": times[2], "t2_s": times[1],
+             "remarks": dict(paper.get("remarks", {}))},
+            _comparison_row("chosen", scenario.description, summary)]
+    by_name = {v["name"]: v for v in summary.get("variants", [])}
+    for name in paper.get("compare", []):
+        v = by_name.get(name)
+        if v is not None and "error" not in v:
+            rows.append(_comparison_row(name, v["description"], v))
+    return {"section": paper.get("section", ""), "rows": rows}
+
+
 def run_and_write(
     scenario,
     out_dir: Path,
@@ -93,6 +155,7 @@ def run_and_write(
     Raises:
         ScenarioError: if the scenario cannot be started (e.g. unreachable start targets).
         BagError: if the bag cannot be written.
+        OSError: if a file cannot be written.
     """
     folder = Path(out_dir) / scenario.name
     folder.mkdir(parents=True, exist_ok=True)
@@ -125,13 +188,8 @@ def run_and_write(
                 continue
             vsum = summarize(vlog)
             variant_logs.append((v["name"], vlog))
-            rows.append({"name": v["name"], "description": vs.description, **{
-                k: vsum[k] for k in (
-                    "bound_reached_time", "min_manipulability_ratio", "max_position_error",
-                    "max_rotation_error", "max_sew_error", "max_sew_deviation",
-                    "joint_limited_steps", "start_q_deg",
-                )
-            }})
+            rows.append({"name": v["name"], "description": vs.description,
+                         **{k: vsum[k] for k in VARIANT_FIELDS}})
             _say(
                 quiet,
                 f"   variant {v['name']}: bound reached "
@@ -139,12 +197,23 @@ def run_and_write(
                             enumerate(vsum["bound_reached_time"])),
             )
         summary["variants"] = rows
+        if scenario.paper is not None:
+            summary["paper_comparison"] = paper_comparison(scenario, summary)
+            _say(quiet, f"   beside the paper (Section {scenario.paper.get('section', '?')}):")
+            _say(quiet, "\n".join("     " + line for line in
+                                  text_table(*comparison_table(summary["paper_comparison"]))
+                                  .splitlines()))
     t0 = time.perf_counter()
     written = [write_csv(log, folder / "log.csv"), folder / "columns.txt"]
     if plots:
         written += plot_all(log, folder, summary)
         if variant_logs:
             written.append(plot_variants(log, variant_logs, folder / "variants.png"))
+            compare = set((scenario.paper or {}).get("compare", []))
+            compared = [(n, lg) for n, lg in variant_logs if n in compare]
+            if compared:
+                written.append(plot_paper_comparison(log, compared, scenario.paper,
+                                                     folder / "paper_comparison.png"))
     if bag:
         written.append(write_bag(log, folder))
     summary["output_time_s"] = time.perf_counter() - t0
@@ -157,41 +226,86 @@ def run_and_write(
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mgaxos-sim",
-        description="Run the MGAXOS paper simulations (Section VII) in-process, without ROS.",
+        description="Run the MGAXOS paper simulations (Section VII) in-process, without ROS. "
+                    "Writes OUT/<scenario>/ (CSV log, figures, summary.json, ROS 2 bag) and "
+                    "OUT/index.html (all of it on one page).",
     )
     p.add_argument("--scenario", default="all",
-                   help="scenario name (A, B, ... = config/scenario_<NAME>.yaml), a YAML path, "
-                        "or 'all' (default)")
-    p.add_argument("--out", default="results", help="output directory (default: results)")
+                   help="a scenario name (A, B, ...: config/scenario_<NAME>.yaml), the path of "
+                        "a scenario YAML file, or 'all' (default)")
+    p.add_argument("--out", default="results",
+                   help="output directory, created if missing (default: results)")
     p.add_argument("--config-dir", default=None,
                    help=f"directory of the scenario YAML files (default: ${ENV_CONFIG_DIR}, "
                         "the source checkout's config/, or the installed share directory)")
     p.add_argument("--no-bag", action="store_true", help="do not write the ROS 2 bag")
-    p.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
+    p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
     p.add_argument("--no-variants", action="store_true",
                    help="do not run the scenarios' alternative readings")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     return p
 
 
+def _is_path(arg: str) -> bool:
+    """Whether ``--scenario`` names a file rather than a scenario."""
+    seps = [s for s in (os.sep, os.altsep) if s]
+    return arg.endswith((".yaml", ".yml")) or any(s in arg for s in seps)
+
+
+def _load(arg: str, config_dir_opt: str | None) -> list:
+    if _is_path(arg):
+        p = Path(arg)
+        if not p.is_file():
+            raise ScenarioError(
+                f"--scenario {arg}: no such file (give the path of a scenario YAML file, or a "
+                "scenario name such as A)"
+            )
+        if p.suffix not in (".yaml", ".yml"):
+            raise ScenarioError(f"--scenario {arg}: a scenario file must end in .yaml or .yml")
+        return [load_scenario(p)]
+    config_dir = find_config_dir(config_dir_opt)
+    names = available_scenarios(config_dir) if arg == "all" else [arg]
+    if not names:
+        raise ScenarioError(f"no scenario_*.yaml in {config_dir}")
+    return [load_scenario(n, config_dir) for n in names]
+
+
+def check_out_dir(out: Path, names: list[str]) -> None:
+    """Create ``out`` if needed and check that it and each ``out/<name>`` can take files.
+
+    Raises:
+        OutputDirError: naming the path and the problem.
+    """
+    if out.exists() and not out.is_dir():
+        raise OutputDirError(f"--out {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputDirError(
+            f"--out {out}: cannot create the directory ({exc.strerror or exc})"
+        ) from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise OutputDirError(f"--out {out}: the directory is not writable")
+    for name in names:
+        sub = out / name
+        if sub.exists() and not sub.is_dir():
+            raise OutputDirError(
+                f"{sub}: exists and is not a directory (scenario {name}'s results go there)"
+            )
+        if sub.is_dir() and not os.access(sub, os.W_OK | os.X_OK):
+            raise OutputDirError(f"{sub}: the directory is not writable")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    out = Path(args.out)
     try:
-        if args.scenario.endswith((".yaml", ".yml")) and Path(args.scenario).is_file():
-            scenarios = [load_scenario(args.scenario)]
-        else:
-            config_dir = find_config_dir(args.config_dir)
-            names = (
-                available_scenarios(config_dir) if args.scenario == "all" else [args.scenario]
-            )
-            if not names:
-                raise ScenarioError(f"no scenario_*.yaml in {config_dir}")
-            scenarios = [load_scenario(n, config_dir) for n in names]
-    except ScenarioError as exc:
+        scenarios = _load(args.scenario, args.config_dir)
+        check_out_dir(out, [sc.name for sc in scenarios])
+    except (ScenarioError, OutputDirError) as exc:
         print(f"mgaxos-sim: error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    status = 0
+    failed = []
     for sc in scenarios:
         try:
             run_and_write(
@@ -203,9 +317,21 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         except (BagError, OSError) as exc:
             print(f"mgaxos-sim: error writing the outputs of {sc.name}: {exc}", file=sys.stderr)
-            status = 1
-    _say(args.quiet, f"== results are in {out.resolve()}")
-    return status
+            failed.append(sc.name)
+    try:
+        index = write_index(out)
+    except (OSError, ValueError) as exc:
+        print(f"mgaxos-sim: error writing {out / 'index.html'}: {exc}", file=sys.stderr)
+        failed.append("index.html")
+    else:
+        _say(args.quiet, f"   wrote {index}")
+    if failed:
+        print(f"mgaxos-sim: the results in {out} are incomplete (failed: {', '.join(failed)})",
+              file=sys.stderr)
+        return 1
+    _say(args.quiet, f"== results are in {out.resolve()}; open {index.resolve()} to see them "
+                     "all")
+    return 0
 
 
 if __name__ == "__main__":
