@@ -133,6 +133,8 @@ class _Flooder:
     def close(self) -> None:
         self._stop.set()
         self.executor.shutdown()
+        for t in self._threads:
+            t.join(timeout=5.0)
         self.node.destroy_node()
         self.rclpy.shutdown()
 
