@@ -165,6 +165,11 @@ def run_cycles(flooder: _Flooder, node: str, cycles: int, signals: list[int], ou
         deadline = time.monotonic() + 60.0
         while node not in flooder.node_names() and proc.alive() and time.monotonic() < deadline:
             time.sleep(0.02)
+        # tpik: until its velocity commands reach us, else its zero on exit could be lost to
+        # discovery still under way (not a failure of the node)
+        while (node == "tpik" and flooder.last_velocity() is None and proc.alive()
+               and time.monotonic() < deadline):
+            time.sleep(0.02)
         time.sleep(rng.uniform(0.0, 0.5))
         proc.signal(sig)
         rc = proc.wait(15.0)
