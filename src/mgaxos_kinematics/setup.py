@@ -39,7 +39,8 @@ setup(
     zip_safe=True,
     entry_points={
         'console_scripts': [
-            'tpik_node = mgaxos_kinematics.tpik_node:main',
+            # through a launcher that says "ROS 2 Jazzy is not sourced" instead of a traceback
+            'tpik_node = mgaxos_kinematics._entry:main',
             'mgaxos-urdf = mgaxos_kinematics.urdf:main',
         ],
     },

@@ -39,7 +39,8 @@ setup(
     zip_safe=True,
     entry_points={
         'console_scripts': [
-            'servo_sim_node = mgaxos_servo_sim.servo_node:main',
+            # through a launcher that says "ROS 2 Jazzy is not sourced" instead of a traceback
+            'servo_sim_node = mgaxos_servo_sim._entry:main',
         ],
     },
 )

@@ -67,7 +67,8 @@ setup(
     zip_safe=True,
     entry_points={
         'console_scripts': [
-            'trajectory_generator_node = mgaxos_trajectory.trajectory_node:main',
+            # through a launcher that says "ROS 2 Jazzy is not sourced" instead of a traceback
+            'trajectory_generator_node = mgaxos_trajectory._entry:main',
             'mgaxos-sim = mgaxos_trajectory.simulate:main',
             'mgaxos-campaign = mgaxos_trajectory.campaign:main',
         ],

@@ -13,8 +13,9 @@ axis. Link ``mgaxos_link<i>`` is then exactly D-H frame i, ``mgaxos_base`` is fr
 fixed joint puts ``mgaxos_handle`` at Lh along x8 (the handle point p_h, orientation R_08).
 Units: metres, radians.
 
-Command line (prints the URDF on stdout)::
+Command line (prints the URDF on stdout; ``mgaxos-urdf`` is the same)::
 
+    python3 -m mgaxos_kinematics.urdf        # the paper's lengths, with an out-of-range warning
     python3 -m mgaxos_kinematics.urdf --lengths 0.20 0.30 0.35 0.05 --allow-out-of-range
     python3 -m mgaxos_kinematics.urdf --lengths 0.17 0.33 0.28 0.07
 """
@@ -161,34 +162,54 @@ def build_urdf(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python3 -m mgaxos_kinematics.urdf``: print the URDF for the given lengths."""
+    """``mgaxos-urdf`` (or ``python3 -m mgaxos_kinematics.urdf``): print the URDF.
+
+    Without ``--lengths`` it uses the paper's simulation lengths, two of which are outside
+    the adjustment ranges: accepted, with a warning on stderr. Lengths given on the command
+    line outside their ranges need ``--allow-out-of-range``. Exit status 0, or 2 with a
+    one-line error.
+    """
     defaults = LinkLengths()
     ranges = ", ".join(f"{n} {r.low}-{r.high}" for n, r in LENGTH_RANGES.items())
     parser = argparse.ArgumentParser(
-        prog="python3 -m mgaxos_kinematics.urdf",
-        description="Print the MGA Exoskeleton URDF generated from the D-H table.",
+        prog="mgaxos-urdf",
+        description="Print the MGA Exoskeleton URDF generated from the D-H table "
+                    "(also: python3 -m mgaxos_kinematics.urdf).",
     )
     parser.add_argument(
-        "--lengths", nargs=4, type=float, metavar=("LS", "LU", "LF", "LH"),
-        default=[defaults.scapula, defaults.upper_arm, defaults.forearm, defaults.hand],
-        help="passive lengths scapula, upper arm, forearm, hand [m] "
-             f"(default: the paper's {defaults.scapula} {defaults.upper_arm} "
-             f"{defaults.forearm} {defaults.hand}; ranges: {ranges})",
+        "--lengths", nargs=4, type=float, metavar=("LS", "LU", "LF", "LH"), default=None,
+        help="passive lengths scapula, upper arm, forearm, hand [m] (default: the paper's "
+             f"simulation set {defaults.scapula} {defaults.upper_arm} {defaults.forearm} "
+             f"{defaults.hand}, accepted with a warning although Lu and Lf are outside their "
+             f"ranges; ranges: {ranges})",
     )
     parser.add_argument("--allow-out-of-range", action="store_true",
-                        help="accept lengths outside their adjustment ranges")
+                        help="accept --lengths outside their adjustment ranges (with a warning)")
     parser.add_argument("--name", default="mgaxos", help="robot name (default: mgaxos)")
     parser.add_argument("-o", "--output", help="write to this file instead of stdout")
     args = parser.parse_args(argv)
-    lengths = LinkLengths(*args.lengths)
+    if args.lengths is None:
+        lengths, allow = defaults, True
+        why = "the default lengths are the paper's simulation set; give --lengths for an arm"
+    else:
+        lengths, allow = LinkLengths(*args.lengths), args.allow_out_of_range
+        why = "accepted with --allow-out-of-range"
     try:
-        text = build_urdf(lengths, allow_out_of_range=args.allow_out_of_range, name=args.name)
+        for warning in validate_lengths(lengths, allow):
+            print(f"mgaxos-urdf: warning: {warning} ({why})", file=sys.stderr)
+        text = build_urdf(lengths, allow_out_of_range=allow, name=args.name)
     except LinkLengthError as exc:
-        print(f"error: {exc}; on the command line: --allow-out-of-range", file=sys.stderr)
+        print(f"mgaxos-urdf: error: {exc}; on the command line: --allow-out-of-range",
+              file=sys.stderr)
         return 2
     if args.output:
-        with open(args.output, "w", encoding="utf-8") as f:
-            f.write(text)
+        try:
+            with open(args.output, "w", encoding="utf-8") as f:
+                f.write(text)
+        except OSError as exc:
+            print(f"mgaxos-urdf: error: -o {args.output}: {exc.strerror or exc}",
+                  file=sys.stderr)
+            return 2
     else:
         sys.stdout.write(text)
     return 0

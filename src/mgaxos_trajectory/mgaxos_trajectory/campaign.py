@@ -2184,23 +2184,53 @@ def replay(seed: int, index: int, dump_yaml: str | None = None, out=print) -> di
     return res
 
 
+def _count(minimum: int):
+    """argparse type: an integer >= ``minimum`` (argparse names the option in its error)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _seconds(text: str) -> float:
+    """argparse type: a finite number of seconds >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mgaxos-campaign",
-        description="Randomized safety campaign of the MGAXOS library stack (issue 6).",
+        description="Randomized safety campaign of the MGAXOS library stack: random "
+                    "trajectories through the embedded runner, a long run and generator "
+                    "fuzzing; writes campaign.json and campaign.md.",
     )
-    p.add_argument("--trajectories", type=int, default=None,
+    p.add_argument("--trajectories", type=_count(0), default=None,
                    help="random trajectories (default 10000; --quick: 400)")
-    p.add_argument("--long-run-seconds", type=float, default=None,
+    p.add_argument("--long-run-seconds", type=_seconds, default=None,
                    help="simulated seconds of the long run (default 3600; --quick: 300)")
-    p.add_argument("--fuzz-cases", type=int, default=None,
+    p.add_argument("--fuzz-cases", type=_count(0), default=None,
                    help="generator fuzzing cases (default 5000; --quick: 1000)")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--out", default="results/campaign", help="output directory")
-    p.add_argument("--quick", action="store_true", help="a ~30 s version")
-    p.add_argument("--jobs", type=int, default=None,
+    p.add_argument("--quick", action="store_true",
+                   help="a short version (about 3 min on 2 cores; the default run takes "
+                        "about 11 min with --jobs 2)")
+    p.add_argument("--jobs", type=_count(1), default=None,
                    help="worker processes for the trajectories (default: min(2, CPUs))")
-    p.add_argument("--replay", type=int, default=None, metavar="INDEX",
+    p.add_argument("--replay", type=_count(0), default=None, metavar="INDEX",
                    help="run trajectory INDEX of --seed alone and print its details")
     p.add_argument("--dump-yaml", default=None, metavar="PATH",
                    help="with --replay: write the trajectory's scenario file")
@@ -2212,8 +2242,6 @@ def main(argv: list[str] | None = None) -> int:
     p = _parser()
     args = p.parse_args(argv)
     if args.replay is not None:
-        if args.replay < 0:
-            p.error("--replay must be >= 0")
         res = replay(args.seed, args.replay, args.dump_yaml)
         return 1 if any(res["violations"].values()) else 0
     n = args.trajectories if args.trajectories is not None else (400 if args.quick else 10_000)
@@ -2221,8 +2249,6 @@ def main(argv: list[str] | None = None) -> int:
             else (300.0 if args.quick else 3600.0))
     fz = args.fuzz_cases if args.fuzz_cases is not None else (1000 if args.quick else 5000)
     jobs = args.jobs if args.jobs is not None else max(1, min(2, os.cpu_count() or 1))
-    if n < 0 or secs < 0 or fz < 0 or jobs < 1:
-        p.error("counts and durations must be >= 0, --jobs >= 1")
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     t0 = time.perf_counter()
     result: dict[str, Any] = {
