@@ -4,9 +4,9 @@
   <name>mgaxos_trajectory</name>
   <version>0.1.0</version>
   <description>
-    Task-space trajectory generator of the MGA Exoskeleton (command computer side), the paper's
-    simulation scenarios (mgaxos-sim, mgaxos-campaign), the launch files of the whole system and
-    the configuration YAML.
+    Task-space trajectory generator and hand-controller teleoperation of the MGA Exoskeleton
+    (command computer side), the paper's simulation scenarios (mgaxos-sim, mgaxos-campaign), the
+    launch files of the whole system and the configuration YAML.
   </description>
   <maintainer email="maintainers@mgaxos.invalid">MGAXOS maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -22,6 +22,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
