@@ -73,7 +73,31 @@ mgaxos_pip_install() {
         return 0
     fi
     echo "== $name: installing into $MGAXOS_VENV: $*"
+    echo "   pip downloads (or takes from its cache) and builds them: about 1 min on first use," \
+         "its steps follow; skipped next time while the packaging files are unchanged"
     rm -f "$stamp"
-    "$MGAXOS_VENV_PY" -m pip install --quiet --disable-pip-version-check --progress-bar off "$@"
+    local log="$MGAXOS_VENV/.mgaxos-pip-$name.log"
+    local rc
+    set +e
+    "$MGAXOS_VENV_PY" -m pip install --disable-pip-version-check --progress-bar off "$@" 2>&1 \
+        | tee "$log" | _mgaxos_pip_progress
+    rc="${PIPESTATUS[0]}"
+    set -e
+    if [ "$rc" -ne 0 ]; then
+        echo "error: pip install failed (exit $rc); the end of its log ($log):" >&2
+        tail -n 30 "$log" >&2
+        return 1
+    fi
     printf '%s\n' "$want" > "$stamp"
+}
+
+# pip's progress, one line per step that takes time (the full output is in the log).
+_mgaxos_pip_progress() {
+    local line
+    while IFS= read -r line; do
+        case "$line" in
+            Collecting*|Obtaining*|Building*|"Installing collected"*|"Successfully installed"*)
+                echo "   pip: $line" ;;
+        esac
+    done
 }

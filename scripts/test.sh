@@ -2,14 +2,16 @@
 # Lint and test the project without ROS 2 (the README's test command).
 #
 #   bash scripts/test.sh [extra pytest arguments]
+#   MGAXOS_SLOW=1 bash scripts/test.sh     # also the slow cases (what .ci/run does)
 #
 # Needs only Python >= 3.10 with pip and venv (PYTHON=/path/to/python3 picks the interpreter).
 # Creates .venv in the repo if missing, pip-installs the three Python packages (editable, with
 # their [test] extras) plus pytest, hypothesis, ruff, rosbags, matplotlib and pyyaml, then runs
 #   ruff check .
-#   python -m pytest tests [extra arguments]
-# from the repo root. Both always run; the exit status is non-zero if either fails, and
-# pytest's "no tests collected" (exit 5) counts as a failure. Idempotent; works from any cwd.
+#   python -m pytest tests -m "not slow" [extra arguments]     (without -m when MGAXOS_SLOW=1)
+# from the repo root. Extra arguments come after the marker filter, so an -m of their own
+# replaces it. Both always run; the exit status is non-zero if either fails, and pytest's "no
+# tests collected" (exit 5) counts as a failure. Idempotent; works from any cwd.
 set -euo pipefail
 
 MGAXOS_ROOT="$(CDPATH='' cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd -P)"
@@ -32,11 +34,17 @@ if ! "$MGAXOS_VENV/bin/ruff" check .; then
     failed+=("ruff")
 fi
 
-echo "== python -m pytest tests${*:+ $*}"
+select=()
+if [ "${MGAXOS_SLOW:-0}" != 1 ]; then
+    select=(-m "not slow")
+    echo "== python -m pytest tests -m \"not slow\"${*:+ $*}  (MGAXOS_SLOW=1: the slow cases too)"
+else
+    echo "== python -m pytest tests${*:+ $*}  (MGAXOS_SLOW=1: slow cases included)"
+fi
 # headless plotting in tests
 export MPLBACKEND="${MPLBACKEND:-Agg}"
 set +e
-"$MGAXOS_VENV_PY" -m pytest tests "$@"
+"$MGAXOS_VENV_PY" -m pytest tests ${select[@]+"${select[@]}"} "$@"
 rc=$?
 set -e
 case "$rc" in

@@ -2,8 +2,9 @@
 
 The full campaign (10,000 trajectories, one simulated hour) is ``python -m
 mgaxos_trajectory.campaign``; here the same code runs on 120 trajectories and two simulated
-minutes, and the checks themselves are tested on synthetic runs (a monitor that never fires
-would prove nothing).
+minutes (marked ``slow``: CI runs them, ``MGAXOS_SLOW=1 bash scripts/test.sh`` too), and the
+checks themselves are tested on synthetic runs (a monitor that never fires would prove
+nothing).
 
 Findings of the campaign keep a one-step regression test each (``test_finding_*``): F1, motion
 of joints locked at a stop that no reconstruction guard saw; F2, one step taking an index from
@@ -261,6 +262,7 @@ def campaign():
     return C.run_trajectory_campaign(N_TRAJECTORIES, SEED, jobs=1)
 
 
+@pytest.mark.slow
 def test_fast_campaign_no_unsafe_command(campaign):
     assert campaign["trajectories"] == N_TRAJECTORIES
     bad = {k: campaign["violations"][k] for k in SAFETY_KINDS if campaign["violations"][k]}
@@ -268,6 +270,7 @@ def test_fast_campaign_no_unsafe_command(campaign):
     assert not campaign["exceptions"]
 
 
+@pytest.mark.slow
 def test_fast_campaign_covers_what_it_claims(campaign):
     fam = campaign["families"]
     assert set(fam) == set(C.FAMILIES)
@@ -286,6 +289,7 @@ def test_fast_campaign_covers_what_it_claims(campaign):
 
 
 
+@pytest.mark.slow
 def test_fast_campaign_keeps_every_armed_index_above_098_of_its_bound(campaign):
     assert campaign["violations"]["manipulability_below_bound"] == 0, [
         r["detail"] for r in campaign["violation_records"]]
@@ -293,6 +297,7 @@ def test_fast_campaign_keeps_every_armed_index_above_098_of_its_bound(campaign):
         assert w is None or w["ratio"] >= C.RATIO_LIMIT
 
 
+@pytest.mark.slow
 def test_replay_reproduces_a_campaign_trajectory(campaign):
     records = campaign["violation_records"]
     if records:
@@ -372,6 +377,7 @@ def long_run():
     return C.run_long(120.0, SEED)
 
 
+@pytest.mark.slow
 def test_short_long_run_is_safe_and_does_not_drift(long_run):
     lr = long_run
     assert lr["steps"] == 12_000
@@ -385,6 +391,7 @@ def test_short_long_run_is_safe_and_does_not_drift(long_run):
     assert c["moves_within"] > 0 and c["moves_out"] > 0
 
 
+@pytest.mark.slow
 def test_short_long_run_reports_memory_and_step_time(long_run):
     rs = long_run["rss_kib"]
     assert rs["start"] > 0 and rs["end"] > 0 and len(rs["samples"]) == 3  # 0, 60, 120 s
@@ -419,6 +426,7 @@ def test_fuzz_generator_runs_every_group(fuzz):
     assert all(g["rejected"] + g["accepted"] == g["tried"] for g in fuzz["groups"].values())
 
 
+@pytest.mark.slow
 def test_writer_json_and_markdown(tmp_path, campaign, long_run, fuzz):
     result = {"meta": {"seed": SEED, "jobs": 1, "python": "Python 3", "numpy": np.__version__,
                        "compiled": False, "wall_time_s": 12.0, "command": "test",

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from mgaxos_kinematics.dh import JOINT_NAMES
-from mgaxos_trajectory import outputs
+from mgaxos_trajectory import outputs, plots
 from mgaxos_trajectory.outputs import CSV_COLUMNS, find_msg_dir
 from mgaxos_trajectory.plots import SCENARIO_FIGURES
 from mgaxos_trajectory.runner import SUMMARY_FIELDS
@@ -72,6 +72,18 @@ def test_folder_contents(written, name):
     assert (folder / "bag" / "metadata.yaml").is_file()
     assert ((folder / "variants.png").is_file()) == (name == "B")
     assert ((folder / "paper_comparison.png").is_file()) == (name == "B")
+
+
+@pytest.mark.parametrize("name", ["A", "B"])
+def test_pngs_decode_at_the_readme_width(written, name):
+    import matplotlib.image as mpimg
+
+    for png in sorted((written / name).glob("*.png")):
+        img = mpimg.imread(png)
+        assert img.ndim == 3 and img.shape[2] in (3, 4), png.name
+        assert img.shape[1] == round(plots.WIDTH_IN * plots.DPI) == 880, png.name
+        assert 200 <= img.shape[0] <= 1000, png.name  # the stick figure: as tall as its views
+        assert img[..., :3].std() > 0.05, png.name  # not blank
 
 
 def test_index_html_shows_every_figure_and_the_tables(written):

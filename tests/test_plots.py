@@ -1,8 +1,9 @@
-"""The figures, read back: panels, tick labels, markers, legends, scales, fonts, PNG files.
+"""The figures, read back: panels, tick labels, markers, legends, scales and fonts.
 
-Built from scenario B in full (7 s simulated, its m2 reaches its bound) and a 3 s cut of A
-(enough for its constant rotation of ~90 deg, which once gave offset tick labels, and for the
-joint-6 stop 10 deg from its trajectory).
+Built (once per module) from scenario B in full (7 s simulated, its m2 reaches its bound) and
+a 3 s cut of A (enough for its constant rotation of ~90 deg, which once gave offset tick
+labels, and for the joint-6 stop 10 deg from its trajectory). The PNG files themselves are
+read in test_outputs.py.
 """
 
 from __future__ import annotations
@@ -45,6 +46,17 @@ def run_a_short():
     return log, summarize(log)
 
 
+@pytest.fixture(scope="module")
+def figures(run_a_short, run_b):
+    """Every scenario figure of both runs, built and drawn once: {(A|B, file name): Figure}."""
+    runs = {"A": run_a_short, "B": run_b[1:]}
+    out = {(which, name): _drawn(build(*runs[which]))
+           for which in runs for name, (build, _) in BUILDERS.items()}
+    yield out
+    for fig in out.values():
+        _close(fig)
+
+
 def _data_axes(fig):
     return [ax for ax in fig.axes if ax.axison]
 
@@ -64,144 +76,124 @@ def test_the_builders_are_the_scenario_figures():
 
 @pytest.mark.parametrize("name", list(BUILDERS))
 @pytest.mark.parametrize("which", ["A", "B"])
-def test_panels_tick_labels_and_fonts(name, which, run_a_short, run_b):
-    log, summary = run_a_short if which == "A" else run_b[1:]
-    build, panels = BUILDERS[name]
-    fig = _drawn(build(log, summary))
-    try:
-        axes = _data_axes(fig)
-        assert len(axes) == panels
-        renderer = fig.canvas.get_renderer()
-        for ax in axes:
-            # no offset (1e-5+8.99999e1) and no multiplier (1e-5) on any axis
-            assert ax.yaxis.get_offset_text().get_text() == "", (name, ax.get_ylabel())
-            assert ax.xaxis.get_offset_text().get_text() == "", (name, ax.get_xlabel())
-            labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
-            assert labels and all("e" not in lab.lower() for lab in labels), labels
-            assert ax.get_ylabel()
-        # legible at 100 %: 880 px wide, no text under 8 pt
-        assert fig.get_size_inches()[0] * plots.DPI == pytest.approx(880)
-        for text in fig.findobj(lambda a: hasattr(a, "get_fontsize") and hasattr(a, "get_text")):
-            if text.get_text() and text.get_visible():
-                assert text.get_fontsize() >= 8, (name, text.get_text())
-        # nothing drawn outside the figure
-        fig_box = fig.bbox
-        for ax in axes:
-            box = ax.get_tightbbox(renderer)
-            assert box.x0 >= fig_box.x0 - 2 and box.x1 <= fig_box.x1 + 2, name
-    finally:
-        _close(fig)
+def test_panels_tick_labels_and_fonts(name, which, figures):
+    fig = figures[which, name]
+    panels = BUILDERS[name][1]
+    axes = _data_axes(fig)
+    assert len(axes) == panels
+    renderer = fig.canvas.get_renderer()
+    for ax in axes:
+        # no offset (1e-5+8.99999e1) and no multiplier (1e-5) on any axis
+        assert ax.yaxis.get_offset_text().get_text() == "", (name, ax.get_ylabel())
+        assert ax.xaxis.get_offset_text().get_text() == "", (name, ax.get_xlabel())
+        labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+        assert labels and all("e" not in lab.lower() for lab in labels), labels
+        assert ax.get_ylabel()
+    # legible at 100 %: 880 px wide, no text under 8 pt
+    assert fig.get_size_inches()[0] * plots.DPI == pytest.approx(880)
+    for text in fig.findobj(lambda a: hasattr(a, "get_fontsize") and hasattr(a, "get_text")):
+        if text.get_text() and text.get_visible():
+            assert text.get_fontsize() >= 8, (name, text.get_text())
+    # nothing drawn outside the figure
+    fig_box = fig.bbox
+    for ax in axes:
+        box = ax.get_tightbbox(renderer)
+        assert box.x0 >= fig_box.x0 - 2 and box.x1 <= fig_box.x1 + 2, name
 
 
-def test_manipulability_marker_sits_in_the_m2_panel(run_b):
-    _, log, summary = run_b
+def test_manipulability_marker_sits_in_the_m2_panel(run_b, figures):
+    summary = run_b[2]
     t2 = summary["bound_reached_time"][1]
     assert t2 is not None
-    fig = _drawn(plots.figure_manipulability(log, summary))
-    try:
-        axes = _data_axes(fig)
-        for i, ax in enumerate(axes):
-            marks = [ln for ln in ax.get_lines() if "at its bound" in str(ln.get_label())]
-            if i == 1:
-                assert len(marks) == 1 and marks[0].get_xdata()[0] == pytest.approx(t2)
-                assert "m2" in marks[0].get_label()
-            else:
-                assert marks == [], i
-    finally:
-        _close(fig)
+    fig = figures["B", "manipulability.png"]
+    axes = _data_axes(fig)
+    for i, ax in enumerate(axes):
+        marks = [ln for ln in ax.get_lines() if "at its bound" in str(ln.get_label())]
+        if i == 1:
+            assert len(marks) == 1 and marks[0].get_xdata()[0] == pytest.approx(t2)
+            assert "m2" in marks[0].get_label()
+        else:
+            assert marks == [], i
 
 
-def test_manipulability_legends_outside_the_data_and_units(run_b):
-    _, log, summary = run_b
-    fig = _drawn(plots.figure_manipulability(log, summary))
-    try:
-        r = fig.canvas.get_renderer()
-        axes = _data_axes(fig)
-        assert [ax.get_ylabel() for ax in axes] == ["m1 [-]", "m2 [m^3]", "m3 [-]", "m4 [-]"]
-        for ax in axes:
-            leg = ax.get_legend()
-            assert leg is not None
-            assert leg.get_window_extent(r).x0 >= ax.get_window_extent(r).x1
-        # the bands are drawn: transition region of m2 from 0.02 to 0.04
-        labels = [t.get_text() for t in axes[1].get_legend().get_texts()]
-        assert any("transition region" in lab for lab in labels)
-        assert any("reconstructing" in lab for lab in labels)
-    finally:
-        _close(fig)
+def test_manipulability_legends_outside_the_data_and_units(figures):
+    fig = figures["B", "manipulability.png"]
+    r = fig.canvas.get_renderer()
+    axes = _data_axes(fig)
+    assert [ax.get_ylabel() for ax in axes] == ["m1 [-]", "m2 [m^3]", "m3 [-]", "m4 [-]"]
+    for ax in axes:
+        leg = ax.get_legend()
+        assert leg is not None
+        assert leg.get_window_extent(r).x0 >= ax.get_window_extent(r).x1
+    # the bands are drawn: transition region of m2 from 0.02 to 0.04
+    labels = [t.get_text() for t in axes[1].get_legend().get_texts()]
+    assert any("transition region" in lab for lab in labels)
+    assert any("reconstructing" in lab for lab in labels)
 
 
-def test_rotation_sew_plots_deviations_with_a_minimum_span(run_b, run_a_short):
-    for log, summary in (run_b[1:], run_a_short):
-        fig = _drawn(plots.figure_rotation_sew(log, summary))
-        try:
-            rot, sew, xi, el = _data_axes(fig)
-            lines = {ln.get_label().split("\n")[0]: ln for ln in rot.get_lines()}
-            dev = next(ln for k, ln in lines.items() if k.startswith("|log R_h|"))
-            y = np.asarray(dev.get_ydata())
-            assert y[0] == 0.0  # a deviation from the start value
-            assert np.max(np.abs(y)) < 0.01  # (the run holds the rotation)
-            lo, hi = rot.get_ylim()
-            assert hi - lo >= 2 * plots.MIN_SPAN_DEG and lo < 0 < hi
-            # the rotation error is a curve of the same axes and in the legend
-            legend = [t.get_text() for t in rot.get_legend().get_texts()]
-            assert any(t.startswith("rotation error") for t in legend)
-            err = next(ln for k, ln in lines.items() if k.startswith("rotation error"))
-            np.testing.assert_allclose(err.get_ydata(), np.degrees(log.rotation_error()))
-            lo, hi = sew.get_ylim()
-            assert hi - lo >= 2 * plots.MIN_SPAN_DEG
-            # xi drawn over a wider band of its command; the elevation unscaled, in degrees
-            widths = {ln.get_label().split("\n")[0]: ln.get_linewidth() for ln in xi.get_lines()}
-            assert widths["xi command (wide band)"] > 3 * widths["xi"]
-            np.testing.assert_allclose(el.get_lines()[0].get_ydata(), np.degrees(log.elevation))
-            assert "/ 10" not in " ".join(str(ln.get_label()) for ln in el.get_lines())
-        finally:
-            _close(fig)
+def test_rotation_sew_plots_deviations_with_a_minimum_span(run_b, run_a_short, figures):
+    for which, (log, _) in (("B", run_b[1:]), ("A", run_a_short)):
+        fig = figures[which, "rotation_sew.png"]
+        rot, sew, xi, el = _data_axes(fig)
+        lines = {ln.get_label().split("\n")[0]: ln for ln in rot.get_lines()}
+        dev = next(ln for k, ln in lines.items() if k.startswith("|log R_h|"))
+        y = np.asarray(dev.get_ydata())
+        assert y[0] == 0.0  # a deviation from the start value
+        assert np.max(np.abs(y)) < 0.01  # (the run holds the rotation)
+        lo, hi = rot.get_ylim()
+        assert hi - lo >= 2 * plots.MIN_SPAN_DEG and lo < 0 < hi
+        # the rotation error is a curve of the same axes and in the legend
+        legend = [t.get_text() for t in rot.get_legend().get_texts()]
+        assert any(t.startswith("rotation error") for t in legend)
+        err = next(ln for k, ln in lines.items() if k.startswith("rotation error"))
+        np.testing.assert_allclose(err.get_ydata(), np.degrees(log.rotation_error()))
+        lo, hi = sew.get_ylim()
+        assert hi - lo >= 2 * plots.MIN_SPAN_DEG
+        # xi drawn over a wider band of its command; the elevation unscaled, in degrees
+        widths = {ln.get_label().split("\n")[0]: ln.get_linewidth() for ln in xi.get_lines()}
+        assert widths["xi command (wide band)"] > 3 * widths["xi"]
+        np.testing.assert_allclose(el.get_lines()[0].get_ydata(), np.degrees(log.elevation))
+        assert "/ 10" not in " ".join(str(ln.get_label()) for ln in el.get_lines())
 
 
-def test_task_errors_show_each_component(run_b):
-    _, log, summary = run_b
-    fig = _drawn(plots.figure_task_errors(log, summary))
-    try:
-        pos, rot, sew, xi = _data_axes(fig)
-        comps = [ln for ln in pos.get_lines() if str(ln.get_label()).startswith("e")]
-        assert [ln.get_label()[:2] for ln in comps] == ["ex", "ey", "ez"]
-        for j, ln in enumerate(comps):
-            np.testing.assert_allclose(ln.get_ydata(), 1e3 * (log.p_cmd[:, j] - log.p[:, j]))
-        assert pos.get_ylabel() == "position error [mm]"
-        np.testing.assert_allclose(rot.get_lines()[0].get_ydata(),
-                                   np.degrees(log.rotation_error()))
-        np.testing.assert_allclose(sew.get_lines()[0].get_ydata(), np.degrees(log.sew_error()))
-        np.testing.assert_allclose(xi.get_lines()[0].get_ydata(),
-                                   np.degrees(log.xi_cmd - log.q[:, 0]))
-        # B's y error (the paper's y motion) is visible: tens of millimetres
-        assert 20.0 < np.max(np.abs(comps[1].get_ydata())) < 100.0
-    finally:
-        _close(fig)
+def test_task_errors_show_each_component(run_b, figures):
+    log = run_b[1]
+    fig = figures["B", "task_errors.png"]
+    pos, rot, sew, xi = _data_axes(fig)
+    comps = [ln for ln in pos.get_lines() if str(ln.get_label()).startswith("e")]
+    assert [ln.get_label()[:2] for ln in comps] == ["ex", "ey", "ez"]
+    for j, ln in enumerate(comps):
+        np.testing.assert_allclose(ln.get_ydata(), 1e3 * (log.p_cmd[:, j] - log.p[:, j]))
+    assert pos.get_ylabel() == "position error [mm]"
+    np.testing.assert_allclose(rot.get_lines()[0].get_ydata(),
+                               np.degrees(log.rotation_error()))
+    np.testing.assert_allclose(sew.get_lines()[0].get_ydata(), np.degrees(log.sew_error()))
+    np.testing.assert_allclose(xi.get_lines()[0].get_ydata(),
+                               np.degrees(log.xi_cmd - log.q[:, 0]))
+    # B's y error (the paper's y motion) is visible: tens of millimetres
+    assert 20.0 < np.max(np.abs(comps[1].get_ydata())) < 100.0
 
 
-def test_joint_angles_with_their_limits(run_a_short):
-    log, summary = run_a_short
-    fig = _drawn(plots.figure_joint_angles(log, summary))
-    try:
-        panels = _data_axes(fig)
-        assert len(panels) == 8
-        # in the joints' order (the grid is filled column by column)
-        axes = sorted(panels, key=lambda ax: int(ax.get_title().split()[0][len("theta"):]))
-        lim = log.model.limits
-        for j, ax in enumerate(axes):
-            title = ax.get_title()
-            assert f"theta{j + 1}" in title
-            assert f"{np.degrees(lim.lower[j]):g} to {np.degrees(lim.upper[j]):g} deg" in title
-            np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), np.degrees(log.q[:, j]))
-            lo, hi = ax.get_ylim()
-            for ln in ax.get_lines()[1:]:
-                if ln.get_label() == "hard stop":
-                    assert lo <= ln.get_ydata()[0] <= hi
-        # theta6 = 0 in A, 10 deg above its -10 deg stop: the stop is drawn in its panel
-        stops6 = [ln.get_ydata()[0] for ln in axes[5].get_lines() if ln.get_label() == "hard stop"]
-        assert stops6 == [pytest.approx(-10.0)]
-    finally:
-        _close(fig)
+def test_joint_angles_with_their_limits(run_a_short, figures):
+    log = run_a_short[0]
+    fig = figures["A", "joint_angles.png"]
+    panels = _data_axes(fig)
+    assert len(panels) == 8
+    # in the joints' order (the grid is filled column by column)
+    axes = sorted(panels, key=lambda ax: int(ax.get_title().split()[0][len("theta"):]))
+    lim = log.model.limits
+    for j, ax in enumerate(axes):
+        title = ax.get_title()
+        assert f"theta{j + 1}" in title
+        assert f"{np.degrees(lim.lower[j]):g} to {np.degrees(lim.upper[j]):g} deg" in title
+        np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), np.degrees(log.q[:, j]))
+        lo, hi = ax.get_ylim()
+        for ln in ax.get_lines()[1:]:
+            if ln.get_label() == "hard stop":
+                assert lo <= ln.get_ydata()[0] <= hi
+    # theta6 = 0 in A, 10 deg above its -10 deg stop: the stop is drawn in its panel
+    stops6 = [ln.get_ydata()[0] for ln in axes[5].get_lines() if ln.get_label() == "hard stop"]
+    assert stops6 == [pytest.approx(-10.0)]
 
 
 def _pixels_per_metre(ax):
@@ -210,33 +202,29 @@ def _pixels_per_metre(ax):
 
 
 @pytest.mark.parametrize("which", ["A", "B"])
-def test_stick_figure_one_scale_readable_labels(which, run_a_short, run_b):
-    log, summary = run_a_short if which == "A" else run_b[1:]
-    fig = _drawn(plots.figure_stick(log, summary))
-    try:
-        front, side = _data_axes(fig)
-        assert front.get_ylim() == side.get_ylim()
-        sx_f, sz_f = _pixels_per_metre(front)
-        sx_s, sz_s = _pixels_per_metre(side)
-        assert sx_f == pytest.approx(sz_f, rel=0.02)  # equal aspect
-        assert sx_s == pytest.approx(sz_s, rel=0.02)
-        assert sx_f == pytest.approx(sx_s, rel=0.02)  # one scale for both views
-        assert np.diff(front.get_xlim())[0] >= plots.STICK_MIN_SPAN - 1e-9  # no sliver
-        assert "from the front" not in front.get_title()
-        r = fig.canvas.get_renderer()
-        for ax in (front, side):
-            boxes = [t.get_window_extent(r) for t in ax.texts]
-            assert {"B", "S", "E", "W", "H"} <= {
-                s.strip() for t in ax.texts for s in t.get_text().split(",")
-            }
-            for b1, b2 in itertools.combinations(boxes, 2):
-                assert not b1.overlaps(b2), [t.get_text() for t in ax.texts]
-            paths = [ln for ln in ax.get_lines() if "path" in str(ln.get_label())]
-            assert len(paths) == 2
-            for ln in paths:
-                assert ln.get_linewidth() >= 1.5 and (ln.get_alpha() or 1.0) >= 0.9
-    finally:
-        _close(fig)
+def test_stick_figure_one_scale_readable_labels(which, figures):
+    fig = figures[which, "stick_figure.png"]
+    front, side = _data_axes(fig)
+    assert front.get_ylim() == side.get_ylim()
+    sx_f, sz_f = _pixels_per_metre(front)
+    sx_s, sz_s = _pixels_per_metre(side)
+    assert sx_f == pytest.approx(sz_f, rel=0.02)  # equal aspect
+    assert sx_s == pytest.approx(sz_s, rel=0.02)
+    assert sx_f == pytest.approx(sx_s, rel=0.02)  # one scale for both views
+    assert np.diff(front.get_xlim())[0] >= plots.STICK_MIN_SPAN - 1e-9  # no sliver
+    assert "from the front" not in front.get_title()
+    r = fig.canvas.get_renderer()
+    for ax in (front, side):
+        boxes = [t.get_window_extent(r) for t in ax.texts]
+        assert {"B", "S", "E", "W", "H"} <= {
+            s.strip() for t in ax.texts for s in t.get_text().split(",")
+        }
+        for b1, b2 in itertools.combinations(boxes, 2):
+            assert not b1.overlaps(b2), [t.get_text() for t in ax.texts]
+        paths = [ln for ln in ax.get_lines() if "path" in str(ln.get_label())]
+        assert len(paths) == 2
+        for ln in paths:
+            assert ln.get_linewidth() >= 1.5 and (ln.get_alpha() or 1.0) >= 0.9
 
 
 def test_paper_comparison_figure(run_b):
@@ -259,17 +247,3 @@ def test_paper_comparison_figure(run_b):
             assert ax.yaxis.get_offset_text().get_text() == ""
     finally:
         _close(fig)
-
-
-def test_saved_pngs_decode_at_the_figure_size(tmp_path, run_b):
-    import matplotlib.image as mpimg
-
-    _, log, summary = run_b
-    paths = plots.plot_all(log, tmp_path, summary)
-    assert [p.name for p in paths] == list(plots.SCENARIO_FIGURES)
-    for p in paths:
-        img = mpimg.imread(p)
-        assert img.ndim == 3 and img.shape[2] in (3, 4)
-        assert img.shape[1] == round(plots.WIDTH_IN * plots.DPI), p.name
-        assert 300 <= img.shape[0] <= 1000, p.name
-        assert img[..., :3].std() > 0.05  # not blank

@@ -663,6 +663,7 @@ def check_invariants(s: JointState, cfg: ServoConfig) -> None:
         assert not np.any(s.target_velocity)
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(cfg=configs, q0=start_positions, ops=operations)
 def test_fuzz_never_unsafe_and_matches_the_reference_substep_loop(cfg, q0, ops):
@@ -693,6 +694,7 @@ def test_fuzz_never_unsafe_and_matches_the_reference_substep_loop(cfg, q0, ops):
         )
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(
     cfg=configs,
@@ -756,6 +758,7 @@ def test_overshoot_into_a_stop_within_one_advance_is_caught(upper):
     assert np.all(off_stop > free + 0.04)  # ... but the stop changed the motion
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(
     cfg=configs,

@@ -225,6 +225,7 @@ def run_line(model, solver, q, direction, speed, steps, hold=True):
     return q, np.array(ratios), np.array(speeds)
 
 
+@pytest.mark.slow
 def test_reconstruction_keeps_every_index_above_its_bound(model, rng):
     """Thousands of steps of straight lines into the boundary and the Fig. 4 regions."""
     starts = [np.deg2rad(COMFORT_DEG), np.deg2rad(FIG4_TYPE2_DEG) + np.deg2rad([0, 0, -10, 0,
