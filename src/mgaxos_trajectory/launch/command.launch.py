@@ -2,7 +2,8 @@
 
     ros2 launch mgaxos_trajectory command.launch.py [input:=scenario|teleop]
         [scenario:=none|A|B|<path.yaml>] [autostart:=true] [trajectory_params:=<yaml>]
-        [teleop_params:=<yaml>] [joy_params:=<yaml>] [dds_localhost:=true] [log_level:=info]
+        [teleop_params:=<yaml>] [joy_params:=<yaml>] [dds_localhost:=true]
+        [dds_interface:=<name> dds_peers:=<addr>[,<addr>...]] [log_level:=info]
 
 ``input:=scenario`` (default) starts the trajectory generator: ``scenario:=A|B`` plays
 config/scenario_<name>.yaml (moving first to its start targets), ``scenario:=none`` follows
@@ -10,17 +11,20 @@ goals (goal.* parameters or the ~/goal topic). ``input:=teleop`` starts the tele
 instead (hand controllers: /mgaxos/handle_twist, /joy, ...; docs/teleop.md) with
 config/teleop.yaml and the gamepad mapping config/joy_xbox.yaml; a ``scenario`` then only
 gives it the scenario's link lengths (the arm starts where control.launch.py puts it). Run it
-with control.launch.py on the control computer, in the same ROS domain (see README for DDS on
-a real network: ``dds_localhost:=false``).
+with control.launch.py on the control computer, in the same ROS domain: on a real network with
+``dds_interface:=<the interface facing it> dds_peers:=<both computers' addresses>``
+(docs/two_machines.md; default: DDS on loopback).
 """
 
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from mgaxos_trajectory.launch_dds import dds_arguments
 
 CONFIG = Path(get_package_share_directory("mgaxos_trajectory")) / "config"
 INPUTS = ("scenario", "teleop")
@@ -39,12 +43,9 @@ def _teleop_overrides(scenario: str) -> dict:
 
 
 def _setup(context):
-    from mgaxos_trajectory.goal_logic import loopback_dds_environment
+    from mgaxos_trajectory.launch_dds import dds_actions
 
-    actions = []
-    if LaunchConfiguration("dds_localhost").perform(context).strip().lower() in ("true", "1"):
-        for key, value in loopback_dds_environment(CONFIG).items():
-            actions.append(SetEnvironmentVariable(key, value))
+    actions = dds_actions(context, CONFIG)
     source = LaunchConfiguration("input").perform(context).strip().lower()
     if source not in INPUTS:
         raise RuntimeError(f"input:={source!r}: must be one of {list(INPUTS)}")
@@ -92,6 +93,7 @@ def generate_launch_description() -> LaunchDescription:
                               description="gamepad mapping of the teleop node ('' = none)"),
         DeclareLaunchArgument("dds_localhost", default_value="true",
                               description="keep DDS on the loopback interface"),
+        *dds_arguments(),
         DeclareLaunchArgument("log_level", default_value="info", description="ROS log level"),
         OpaqueFunction(function=_setup),
     ])

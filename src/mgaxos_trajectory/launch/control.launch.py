@@ -2,7 +2,8 @@
 
     ros2 launch mgaxos_trajectory control.launch.py [scenario:=none|A|B] [use_servo_sim:=true]
         [tpik_params:=<yaml>] [servo_params:=<yaml>] [robot_state_publisher:=false]
-        [dds_localhost:=true] [log_level:=info]
+        [dds_localhost:=true] [dds_interface:=<name> dds_peers:=<addr>[,<addr>...]]
+        [log_level:=info]
 
 * ``tpik`` (mgaxos_kinematics/tpik_node) with config/tpik.yaml;
 * ``servo_sim`` (mgaxos_servo_sim/servo_sim_node) with config/servo_sim.yaml, unless
@@ -14,17 +15,21 @@
 ``scenario:=A|B`` gives the TPIK node the scenario's lengths and solver settings and starts the
 simulated servo at the scenario's start configuration (inverse kinematics of its start
 targets), so the run is the paper's. ``dds_localhost:=true`` (default) keeps DDS on the loopback
-interface for the started nodes (as scripts/env.sh does); pass ``dds_localhost:=false`` on a
-real two-machine split and configure DDS there (see README).
+interface for the started nodes (as scripts/env.sh does). On a real two-machine split pass
+``dds_interface:=<the interface facing the command computer> dds_peers:=<both computers'
+addresses>``: the nodes then use a Cyclone profile generated for them, that interface only,
+multicast off (docs/two_machines.md); ``dds_localhost:=false`` leaves DDS as configured outside.
 """
 
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, SetEnvironmentVariable
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from mgaxos_trajectory.launch_dds import dds_arguments
 
 CONFIG = Path(get_package_share_directory("mgaxos_trajectory")) / "config"
 
@@ -39,17 +44,14 @@ def _setup(context):
     from mgaxos_kinematics.dh import LENGTH_RANGES, LinkLengths
     from mgaxos_kinematics.urdf import build_urdf
     from mgaxos_trajectory.goal_logic import (
-        loopback_dds_environment,
         read_parameter_file,
         scenario_servo_parameters,
         scenario_tpik_parameters,
     )
+    from mgaxos_trajectory.launch_dds import dds_actions
     from mgaxos_trajectory.scenario import load_scenario
 
-    actions = []
-    if _true(context, "dds_localhost"):
-        for key, value in loopback_dds_environment(CONFIG).items():
-            actions.append(SetEnvironmentVariable(key, value))
+    actions = dds_actions(context, CONFIG)
     tpik_params = LaunchConfiguration("tpik_params").perform(context)
     servo_params = LaunchConfiguration("servo_params").perform(context)
     log_level = LaunchConfiguration("log_level").perform(context)
@@ -105,6 +107,7 @@ def generate_launch_description() -> LaunchDescription:
                               description="start robot_state_publisher with the generated URDF"),
         DeclareLaunchArgument("dds_localhost", default_value="true",
                               description="keep DDS on the loopback interface"),
+        *dds_arguments(),
         DeclareLaunchArgument("log_level", default_value="info", description="ROS log level"),
         OpaqueFunction(function=_setup),
     ])
