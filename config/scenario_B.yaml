@@ -110,6 +110,17 @@ variants:
         sew_angle: {reference: fig4_type3}
         ik_seeds_deg: [[-17.0, 0.0, -15.0, -90.0, 90.0, 90.0, 165.0, 0.0]]
       tasks: {scapula: {type: rhythm, through: [home, fig4_type3]}}
+  - name: type3-pose-no-reconstruction
+    description: >-
+      As type3-pose with reconstruction off: where the commanded path through the Type 3 pose
+      itself crosses the bounds (cf. no-reconstruction for the Type 2 pose).
+    overrides:
+      start:
+        handle_position: {reference: fig4_type3, offset: [0.0, 0.0, -0.2]}
+        handle_rotation: {reference: fig4_type3}
+        ik_seeds_deg: [[-17.0, 0.0, -15.0, -90.0, 90.0, 90.0, 165.0, 0.0]]
+      tasks: {scapula: {type: rhythm, through: [home, fig4_type3]}}
+      solver: {reconstruction: false}
 # What the text of Section VII-B reports (the comparison table of mgaxos-sim and docs/scenario-b.md).
 paper:
   section: VII-B
@@ -118,4 +129,4 @@ paper:
     max_rotation_error: not given; grows from ~1.7 s
     max_y_deviation: not given; from just after 3 s
     task3_transition: from the start
-  compare: [type3-pose, type3-pose-own-phi]
+  compare: [no-reconstruction, type3-pose, type3-pose-own-phi, type3-pose-no-reconstruction]

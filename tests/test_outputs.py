@@ -129,8 +129,9 @@ def test_every_summary_field_is_documented(written):
 def test_paper_comparison_rows(written):
     s = json.loads((written / "B" / "summary.json").read_text())
     rows = s["paper_comparison"]["rows"]
-    assert [r["reading"] for r in rows] == ["paper", "chosen", "type3-pose",
-                                            "type3-pose-own-phi"]
+    assert [r["reading"] for r in rows] == [
+        "paper", "chosen", "no-reconstruction", "type3-pose", "type3-pose-own-phi",
+        "type3-pose-no-reconstruction"]
     assert rows[0]["t3_s"] == 1.7 and rows[0]["t2_s"] == 3.5
     chosen = rows[1]
     assert chosen["t2_s"] == s["bound_reached_time"][1]
@@ -141,8 +142,8 @@ def test_paper_comparison_rows(written):
         v = by_name[r["reading"]]
         assert r["t3_s"] == v["bound_reached_time"][2]
         assert r["min_m3_ratio"] == v["min_manipulability_ratio"][2]
-        # through the Type 3 pose the handle starts elsewhere than through the Type 2 pose
-        assert v["start_q_deg"] != s["start_q_deg"]
+        # through the Type 3 pose the arm starts elsewhere than through the Type 2 pose
+        assert (v["start_q_deg"] != s["start_q_deg"]) == r["reading"].startswith("type3")
 
 
 @pytest.mark.parametrize("name", ["A", "B"])

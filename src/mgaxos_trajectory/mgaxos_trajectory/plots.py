@@ -535,7 +535,8 @@ def figure_paper_comparison(main: RunLog, compared: list[tuple[str, RunLog]], pa
     fig, axes = _new(4, 1, 9.0, sharex=True)
     axes = axes[:, 0]
     for c, (name, log) in enumerate(runs):
-        style = {"color": f"C{c}", "lw": 2.2 if c == 0 else 1.5}
+        style = {"color": f"C{c}", "lw": 2.2 if c == 0 else 1.5,
+                 "ls": "--" if not log.scenario.solver.reconstruction else "-"}
         for r, i in enumerate((1, 2)):
             b = log.bounds[i]
             if b > 0:
@@ -562,8 +563,11 @@ def figure_paper_comparison(main: RunLog, compared: list[tuple[str, RunLog]], pa
         _style(ax, f"m{i + 1} / m{i + 1}_bar")
     _style(axes[2], "rotation error [deg]")
     _style(axes[3], "py - py_cmd [mm]", "time [s]")
-    for ax in axes:
-        _legend_right(ax)
+    _legend_right(axes[0], title="reading (dashed: reconstruction off)")
+    for ax in axes[1:]:  # the readings once, at the top; here only the paper's time
+        handles = [(h, lab) for h, lab in zip(*ax.get_legend_handles_labels(), strict=True)
+                   if lab.startswith("paper")]
+        _legend_right(ax, handles=[h for h, _ in handles], labels=[lab for _, lab in handles])
     _title(fig, f"Scenario {main.scenario.name}: readings beside the paper (dashed red: "
                 "bound; shaded: transition region)")
     return fig

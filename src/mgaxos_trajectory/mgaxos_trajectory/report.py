@@ -24,6 +24,7 @@ __all__ = [
     "key_figures",
     "markdown_table",
     "readings_table",
+    "summary_fields_markdown",
     "text_table",
     "write_index",
 ]
@@ -142,6 +143,12 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> str:
     out = ["| " + " | ".join(map(esc, header)) + " |", "|" + " --- |" * len(header)]
     out += ["| " + " | ".join(map(esc, r)) + " |" for r in rows]
     return "\n".join(out)
+
+
+def summary_fields_markdown() -> str:
+    """The table of every ``summary.json`` field (docs/results.md holds a copy, tested)."""
+    rows = [[f"`{k}`", u, m] for k, (u, m) in SUMMARY_FIELDS.items()]
+    return markdown_table(["field", "unit", "meaning"], rows)
 
 
 def _html_table(header: list[str], rows: list[list[str]]) -> str:
