@@ -400,25 +400,44 @@ def test_unstamped_twist_uses_its_frame_parameter():
                                    atol=1e-15)
 
 
-def test_motion_follows_the_commanded_direction(scenario_a, start_a):
-    """Closed loop from the ready pose: 1 s of a base-frame twist moves the handle that way,
-    the SEW rate turns phi at its rate, the rotation is held."""
-    v = np.array([0.03, 0.0, 0.04])
-    twist = as_twist(v)
+#: 1 s of this base-frame handle velocity [m/s] and SEW rate [rad/s] in the closed-loop tests.
+MOVE_V = np.array([0.03, 0.0, 0.04])
+MOVE_SEW = 0.2
+
+
+def _move_for_1s(scenario, model, start_q):
+    twist, sew = as_twist(MOVE_V), _float64(MOVE_SEW)
 
     def drive(k, t, logic):
         logic.on_twist(twist, t)
-        logic.on_sew_rate(_float64(0.2), t)
+        logic.on_sew_rate(sew, t)
 
+    return run_teleop(scenario, TeleopConfig(), drive, 101, model=model, start_q=start_q)
+
+
+def test_motion_follows_the_commanded_direction(scenario_a, start_a):
+    """Closed loop from the ready pose: 1 s of a base-frame twist moves the handle that way,
+    the SEW rate turns phi at its rate, the rotation is held."""
     model, _ = start_a
-    log = run_teleop(scenario_a, TeleopConfig(), drive, 101, model=model, start_q=Q0)
+    log = _move_for_1s(scenario_a, model, Q0)
     assert not log.joint_limited.any() and not log.held.any()
-    d = log.p[-1] - log.p[0]
-    np.testing.assert_allclose(d, v * 1.0, atol=2e-3)
+    np.testing.assert_allclose(log.p[-1] - log.p[0], MOVE_V * 1.0, atol=2e-3)
     kin = model.evaluate(log.q_meas[[0, -1]])
-    assert so3.wrap_angle(kin.sew_angle[1] - kin.sew_angle[0]) == pytest.approx(0.2, abs=0.01)
+    dphi = so3.wrap_angle(kin.sew_angle[1] - kin.sew_angle[0])
+    assert dphi == pytest.approx(MOVE_SEW * 1.0, abs=0.01)
     rot = so3.rotation_error(kin.handle_rotation[1], kin.handle_rotation[0])
     assert np.linalg.norm(rot) < 1e-3
+
+
+def test_held_back_tasks_keep_the_commanded_speed(scenario_a, start_a):
+    """From scenario A's start the same input drives theta_6 onto its stop: with a joint limit
+    active every moving task is re-anchored, and the handle still moves at the commanded
+    velocity (re-anchoring and then integrating would add K v dt^2 per period: 10 % too
+    fast, 3 mm here)."""
+    model, st = start_a
+    log = _move_for_1s(scenario_a, model, st.q)
+    assert log.joint_limited[50:].all() and log.held[50:, POS].all()
+    np.testing.assert_allclose(log.p[-1] - log.p[0], MOVE_V * 1.0, atol=1e-3)
 
 
 # ============================================================================ gamepad

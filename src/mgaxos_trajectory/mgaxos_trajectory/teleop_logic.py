@@ -120,6 +120,7 @@ __all__ = [
     "blank_command",
     "build_teleop_settings",
     "checked_command",
+    "model_from_parameters",
     "status_from_result",
     "teleop_param_specs",
 ]
@@ -393,14 +394,25 @@ def build_teleop_settings(values: Mapping[str, Any]) -> TeleopSettings:
         scapula_mode=v["scapula_mode"], rhythm_gain=v["rhythm.gain"],
         rhythm_reference=v["rhythm.reference"], rhythm_offset=v["rhythm.offset"], joy=joy,
     )
-    lengths = LinkLengths(**{n: v[f"link_lengths.{n}"] for n in LENGTH_RANGES})
+    model, warned = model_from_parameters(v)
+    return TeleopSettings(v, config, model, warned)
+
+
+def model_from_parameters(values: Mapping[str, Any]) -> tuple[ExoskeletonModel, tuple[str, ...]]:
+    """The kinematic model of validated ``link_lengths.*`` and ``allow_out_of_range``
+    parameter values [m], with the warnings it raised (lengths outside their ranges).
+
+    Raises:
+        ParameterError: naming ``link_lengths.*``.
+    """
+    lengths = LinkLengths(**{n: values[f"link_lengths.{n}"] for n in LENGTH_RANGES})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            model = ExoskeletonModel(lengths, allow_out_of_range=v["allow_out_of_range"])
+            model = ExoskeletonModel(lengths, allow_out_of_range=values["allow_out_of_range"])
         except LinkLengthError as exc:
             raise ParameterError(f"link_lengths.*: {exc}") from None
-    return TeleopSettings(v, config, model, tuple(str(w.message) for w in caught))
+    return model, tuple(str(w.message) for w in caught)
 
 
 # ============================================================================ input parsing
