@@ -24,6 +24,7 @@ from mgaxos_kinematics.node_logic import (
     STATE_HOLD_STALE_JOINT_STATES,
     STATE_STOPPED,
     STATE_TRACKING,
+    ClockSkew,
     CommandRejected,
     LogThrottle,
     ParameterError,
@@ -220,6 +221,101 @@ def test_stamp_from_the_future_rejected():
         core.on_command(future, 0.0, stamp_now=100.0)
     assert core.command is None  # nothing locked out
     core.on_command(command(), 0.0, stamp_now=100.0)
+
+
+def stamped(t: float):
+    """command() stamped t [s] (the sender's clock)."""
+    sec, nsec = divmod(round(t * 1e9), 1_000_000_000)
+    return command(header__stamp=SimpleNamespace(sec=sec, nanosec=nsec))
+
+
+@pytest.mark.parametrize("offset, side", [(5.0, "ahead of"), (-5.0, "behind")])
+def test_clock_skew_either_way_refused_and_named(offset, side):
+    with pytest.raises(ClockSkew, match=rf"clock skew: command stamps 5\.000 s {side}") as info:
+        command_to_targets(stamped(1000.0 + offset), LIM, stamp_now=1000.0)
+    assert info.value.field == "header.stamp" and info.value.offset == pytest.approx(offset)
+    # within the tolerance (default 1 s, configurable) it passes, either way
+    for t in (999.05, 1000.95):
+        command_to_targets(stamped(t), LIM, stamp_now=1000.0)
+    command_to_targets(stamped(1000.0 + offset), LIM, stamp_now=1000.0,
+                       stamp_skew_tolerance=6.0)
+    # unstamped commands and calls without the receiver's clock are not checked
+    command_to_targets(stamped(0.0), LIM, stamp_now=1000.0)
+    command_to_targets(stamped(1000.0 + offset), LIM)
+
+
+@pytest.mark.parametrize("offset, side", [(5.0, "ahead of"), (-5.0, "behind")])
+def test_skewed_command_computer_holds_with_a_status_naming_it(offset, side):
+    """A command computer whose clock is 5 s off: never a silent freeze, either way."""
+    core = TpikCore(build_tpik_settings(paper_values()))
+    clock = 1000.0  # this node's ROS clock; `now` is its monotonic clock
+    core.on_joint_state(JOINT_NAMES, Q0, 0.0)
+    core.on_command(stamped(clock), 0.0, stamp_now=clock)  # a good command first
+    assert core.tick(0.01).state == STATE_TRACKING
+    for k in range(1, 51):  # then 0.5 s of skewed ones at 100 Hz
+        t = 0.01 * k
+        with pytest.raises(ClockSkew):
+            core.on_command(stamped(clock + t + offset), t, stamp_now=clock + t)
+        core.on_joint_state(JOINT_NAMES, Q0, t)
+    out = core.tick(0.5)
+    assert out.state == STATE_HOLD_STALE_COMMAND and out.holding
+    assert out.message.startswith(f"clock skew: command stamps 5.000 s {side} this node's clock")
+    assert "50 task commands refused since the last valid one" in out.message
+    assert status_fields(out, core)["rejected_commands"] == 50
+    # clocks synchronised again: tracked at once, the message is gone
+    core.on_command(stamped(clock + 0.51), 0.51, stamp_now=clock + 0.51)
+    out = core.tick(0.52)
+    assert out.state == STATE_TRACKING and out.message == ""
+    # a skewed computer from the start: HOLD_NO_COMMAND, same message
+    fresh = TpikCore(build_tpik_settings(paper_values()))
+    fresh.on_joint_state(JOINT_NAMES, Q0, 0.0)
+    with pytest.raises(ClockSkew):
+        fresh.on_command(stamped(clock + offset), 0.0, stamp_now=clock)
+    out = fresh.tick(0.01)
+    assert out.state == STATE_HOLD_NO_COMMAND and out.message.startswith("clock skew:")
+
+
+@pytest.mark.parametrize("offset, side", [(0.6, "ahead of"), (-0.6, "behind")])
+def test_skew_within_the_tolerance_is_tracked_with_a_warning(offset, side):
+    core = TpikCore(build_tpik_settings(paper_values()))
+    core.on_joint_state(JOINT_NAMES, Q0, 0.0)
+    core.on_command(stamped(1000.0 + offset), 0.0, stamp_now=1000.0)
+    out = core.tick(0.01)
+    assert out.state == STATE_TRACKING and np.any(out.velocities)
+    assert out.message.startswith(f"clock skew: command stamps 0.600 s {side} this node's clock")
+    core.on_command(stamped(1000.0 + offset + 0.01), 0.01, stamp_now=1000.01 + offset - 0.1)
+    assert core.tick(0.02).message == ""  # under half the tolerance: no warning
+
+
+def test_clock_stepped_back_is_rejected_as_out_of_order_and_named():
+    """A sender clock 0.6 s ahead, then stepped back (chrony): its commands are older than the
+    one in force for up to 0.6 s; the hold says so, then tracking resumes by itself."""
+    core = TpikCore(build_tpik_settings(paper_values()))
+    core.on_joint_state(JOINT_NAMES, Q0, 0.0)
+    core.on_command(stamped(1000.6), 0.0, stamp_now=1000.0)
+    t = 0.01
+    while t < 0.6:
+        core.on_joint_state(JOINT_NAMES, Q0, t)
+        with pytest.raises(CommandRejected, match="older than the previous command"):
+            core.on_command(stamped(1000.0 + t), t, stamp_now=1000.0 + t)
+        if t > core.settings.command_timeout + 0.01:
+            out = core.tick(t)
+            assert out.state == STATE_HOLD_STALE_COMMAND
+            assert "refused since the last valid one, the last: header.stamp: older" in (
+                out.message)
+        t += 0.01
+    core.on_command(stamped(1000.61), 0.61, stamp_now=1000.61)
+    assert core.tick(0.62).state == STATE_TRACKING
+
+
+def test_skew_tolerance_is_a_parameter():
+    assert build_tpik_settings(paper_values()).stamp_skew_tolerance == 1.0
+    s = build_tpik_settings(paper_values(stamp_skew_tolerance=10.0))
+    assert s.stamp_skew_tolerance == 10.0
+    core = TpikCore(s)
+    core.on_command(stamped(1005.0), 0.0, stamp_now=1000.0)  # accepted with 10 s
+    with pytest.raises(ParameterError, match="stamp_skew_tolerance"):
+        build_tpik_settings(paper_values(stamp_skew_tolerance=0.0))
 
 
 @pytest.mark.parametrize("stamp", [(1, 1_000_000_000), (1, -1), (1.5, 0), (True, 0)])

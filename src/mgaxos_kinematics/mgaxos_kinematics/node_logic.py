@@ -12,6 +12,15 @@ joint is told to do lives here and is unit-tested without ROS (tests/test_node_l
   ``command_timeout`` / joint states older than ``joint_state_timeout`` -> hold, i.e. zero
   velocity), the stop latch, the solver call and the last safety check of every velocity
   vector before it is published (:func:`safe_velocities`).
+* Time across two computers (the command stamps come from the command computer's clock):
+  *staleness* is judged by receive time on this node's monotonic clock (``command_timeout``),
+  *ordering* by the sender's stamps (a stamp older than the last accepted one is rejected),
+  and the *skew* between the two clocks by ``stamp_skew_tolerance``: a stamped command whose
+  stamp differs from this node's clock by more than it, either way, is refused
+  (:class:`ClockSkew`) and the node holds with a status message that starts with ``clock
+  skew:``; from half of it a command is tracked and the status message says ``clock skew:``
+  too. Never a silent freeze: while commands are being refused, the hold's status message
+  says why (docs/two_machines.md).
 * :class:`LogThrottle`: rate-limited logging with a count of what was suppressed.
 * Parameters: :class:`ParamSpec` (name, default, description, range, unit) for every node
   parameter, :func:`tpik_param_specs` (defaults taken from ``dh.py``, ``limits.py`` and
@@ -45,6 +54,7 @@ from .tpik import TpikConfig, TpikResult, TpikSolver
 __all__ = [
     "BASE_FRAME_ID",
     "STATUS_TASK_NAMES",
+    "ClockSkew",
     "CommandRejected",
     "LogThrottle",
     "ParamSpec",
@@ -98,11 +108,16 @@ MAX_TARGET_DISTANCE = 2.0  # m, |p_h| from the base origin (the arm reaches < 1 
 MAX_LINEAR_RATE = 1.0  # m/s
 MAX_ANGULAR_RATE = 2.0 * math.pi  # rad/s, handle, scapula and SEW rates
 
-#: Largest lead of a command's stamp over this node's clock [s]. A command stamped in the
-#: future would become the ordering reference and every later (correct) command would be
-#: rejected as out of order until the clock caught up: the clocks of a two-machine split must
-#: agree to better than this (NTP / chrony).
+#: Default of ``stamp_skew_tolerance``: the largest difference between a command's stamp and
+#: this node's clock [s], either way. A command stamped in the future would become the
+#: ordering reference and every later (correct) command would be rejected as out of order
+#: until the clock caught up; one stamped far in the past is either from a clock that is off
+#: or a command that was held up that long. The clocks of a two-machine split must agree to
+#: better than this (NTP / chrony).
 MAX_STAMP_LEAD = 1.0
+#: Fraction of ``stamp_skew_tolerance`` from which a tracked command's skew is named in the
+#: status message (a warning: the clocks are drifting apart).
+SKEW_WARNING_FRACTION = 0.5
 
 #: Upper bound a joint velocity limit parameter may be set to [rad/s] (a person is inside).
 MAX_JOINT_SPEED_CAP = 3.0
@@ -118,6 +133,32 @@ class CommandRejected(ValueError):
         super().__init__(f"{field_name}: {reason}")
         self.field = field_name
         self.reason = reason
+
+
+class ClockSkew(CommandRejected):
+    """A command's stamp is further from this node's clock than the skew tolerance.
+
+    ``offset``: stamp minus this node's clock [s] (> 0: the sender's clock is ahead);
+    ``reason`` starts with ``clock skew:``.
+    """
+
+    def __init__(self, offset: float, tolerance: float) -> None:
+        if offset > 0.0:
+            text = f"{offset:.3f} s ahead of this node's clock"
+        else:
+            text = (f"{-offset:.3f} s behind this node's clock (or the command was held up "
+                    "that long)")
+        super().__init__("header.stamp", f"clock skew: command stamps {text} (tolerance "
+                         f"{tolerance:g} s)")
+        self.offset = offset
+        self.tolerance = tolerance
+
+
+def skew_text(offset: float, tolerance: float) -> str:
+    """``clock skew: command stamps 0.600 s ahead of this node's clock (tolerance 1 s)``."""
+    side = "ahead of" if offset >= 0.0 else "behind"
+    return (f"clock skew: command stamps {abs(offset):.3f} s {side} this node's clock "
+            f"(tolerance {tolerance:g} s)")
 
 
 @dataclass(frozen=True)
@@ -192,6 +233,7 @@ def command_to_targets(
     frame_id: str = BASE_FRAME_ID,
     previous_stamp: float | None = None,
     stamp_now: float | None = None,
+    stamp_skew_tolerance: float = MAX_STAMP_LEAD,
     quaternion_tolerance: float = so3.QUATERNION_TOLERANCE,
 ) -> ValidatedCommand:
     """Validate a TaskCommand-like object and convert it into task targets.
@@ -199,10 +241,11 @@ def command_to_targets(
     Checks, in this order (the first failure is raised):
 
     1. ``header.frame_id`` equals ``frame_id`` (targets are absolute in the base frame);
-    2. ``header.stamp`` is a valid, non-negative time, not older than ``previous_stamp`` (the
-       stamp of the last accepted command) and, if ``stamp_now`` (the receiver's clock, same
-       time base) is given, not more than ``MAX_STAMP_LEAD`` ahead of it; equal stamps are
-       accepted, and a zero stamp means "unstamped" and skips both checks (e.g. ``ros2 topic
+    2. ``header.stamp`` is a valid, non-negative time; if ``stamp_now`` (the receiver's clock,
+       same time base) is given, within ``stamp_skew_tolerance`` of it either way (else
+       :class:`ClockSkew`, whose reason starts with ``clock skew:``); not older than
+       ``previous_stamp`` (the stamp of the last accepted command). Equal stamps are
+       accepted, and a zero stamp means "unstamped" and skips these checks (e.g. ``ros2 topic
        pub`` without a stamp);
     3. the ``*_active`` flags are bools;
     4. every numeric field is finite, active or not (a NaN anywhere means a broken sender);
@@ -222,12 +265,8 @@ def command_to_targets(
     stamp = stamp_to_seconds(_get(msg, "header.stamp"))
     if stamp < 0.0:
         raise CommandRejected("header.stamp", f"negative stamp ({stamp:.9f} s)")
-    if stamp > 0.0 and stamp_now is not None and stamp - stamp_now > MAX_STAMP_LEAD:
-        raise CommandRejected(
-            "header.stamp",
-            f"{stamp - stamp_now:.3f} s ahead of this node's clock (more than "
-            f"{MAX_STAMP_LEAD:g} s)",
-        )
+    if stamp > 0.0 and stamp_now is not None and abs(stamp - stamp_now) > stamp_skew_tolerance:
+        raise ClockSkew(stamp - stamp_now, stamp_skew_tolerance)
     if stamp > 0.0 and previous_stamp is not None and stamp < previous_stamp:
         raise CommandRejected(
             "header.stamp",
@@ -534,6 +573,11 @@ def tpik_param_specs() -> list[ParamSpec]:
         ParamSpec("joint_state_timeout", 0.1,
                   "hold (zero velocity) when the last joint state is older than this [s]",
                   0.005, 10.0),
+        ParamSpec("stamp_skew_tolerance", MAX_STAMP_LEAD,
+                  "largest difference between a task command's stamp (the sender's clock) and "
+                  "this node's clock, either way [s]: beyond it commands are refused as clock "
+                  "skew (hold, status message 'clock skew: ...'); from half of it they are "
+                  "tracked with that message", 0.001, 3600.0),
         ParamSpec("gain", cfg.gain, "task error feedback gain K [1/s] (paper: 10)", 0.0, 1000.0),
         ParamSpec("priority", list(cfg.priority),
                   "task names, highest priority first (scapula, position|handle_position, "
@@ -585,7 +629,8 @@ class TpikSettings:
 
     Attributes:
         values: the parameter values it was built from (name -> value).
-        rate_hz: control rate [Hz]; command_timeout, joint_state_timeout: [s].
+        rate_hz: control rate [Hz]; command_timeout, joint_state_timeout,
+            stamp_skew_tolerance: [s].
         config: solver settings (dt = 1 / rate_hz); limits: joint limits; model: kinematics.
         solver: a TpikSolver on ``model`` with ``config``.
         warnings: tolerated problems (lengths outside their ranges) to log.
@@ -600,6 +645,7 @@ class TpikSettings:
     model: ExoskeletonModel
     solver: TpikSolver
     warnings: tuple[str, ...] = ()
+    stamp_skew_tolerance: float = MAX_STAMP_LEAD
 
 
 def build_tpik_settings(values: Mapping[str, Any]) -> TpikSettings:
@@ -682,6 +728,7 @@ def build_tpik_settings(values: Mapping[str, Any]) -> TpikSettings:
         model=model,
         solver=TpikSolver(model, config),
         warnings=tuple(str(w.message) for w in caught),
+        stamp_skew_tolerance=v["stamp_skew_tolerance"],
     )
 
 
@@ -724,6 +771,12 @@ class TpikCore:
     no valid command (since start or since the last resume) -> STATE_HOLD_NO_COMMAND; last
     valid command older than ``command_timeout`` -> STATE_HOLD_STALE_COMMAND; else the solver
     runs -> STATE_TRACKING (or STATE_ERROR with zero velocity if it refused its inputs).
+
+    A hold for want of a valid command names the commands being refused meanwhile (their
+    count since the last valid one, and the last reason): a refusal for clock skew puts
+    ``clock skew: ...`` first in the status message. A tracked command whose stamp is off this
+    node's clock by more than ``SKEW_WARNING_FRACTION`` of ``stamp_skew_tolerance`` is tracked
+    with a ``clock skew: ...`` status message.
     """
 
     def __init__(self, settings: TpikSettings) -> None:
@@ -735,31 +788,43 @@ class TpikCore:
         self.rejected_commands = 0
         self.accepted_commands = 0
         self.last_rejection: str | None = None
+        #: refusals since the last valid command, and the last one (receive time, exception)
+        self.rejected_since_valid = 0
+        self._refusal: tuple[float, CommandRejected] | None = None
+        #: stamp minus this node's clock of the command in force [s] (None: not known)
+        self.command_skew: float | None = None
 
     # -- inputs ---------------------------------------------------------------------------
     def on_command(self, msg, now: float, stamp_now: float | None = None) -> ValidatedCommand:
         """Validate and keep a task command; a bad one leaves the previous one in force.
 
         ``stamp_now``: this node's clock in the time base of the command stamps [s] (ROS
-        time), for the check of stamps from the future (None: not checked).
+        time), for the clock skew check (None: not checked).
 
         Raises:
-            CommandRejected: naming the field (the rejection counter is incremented).
+            CommandRejected: naming the field (the rejection counter is incremented);
+                :class:`ClockSkew` for a stamp beyond ``stamp_skew_tolerance``.
         """
         previous = self.command.stamp if self.command is not None else None
         try:
             cmd = command_to_targets(msg, self.settings.limits, previous_stamp=previous,
-                                     stamp_now=stamp_now)
+                                     stamp_now=stamp_now,
+                                     stamp_skew_tolerance=self.settings.stamp_skew_tolerance)
         except CommandRejected as exc:
             self.rejected_commands += 1
+            self.rejected_since_valid += 1
             self.last_rejection = str(exc)
+            self._refusal = (now, exc)
             raise
+        skew = None if stamp_now is None or cmd.stamp == 0.0 else cmd.stamp - stamp_now
         if self.command is not None and cmd.stamp == 0.0:
             # unstamped: keep the ordering reference of the last stamped command
             cmd = ValidatedCommand(cmd.targets, self.command.stamp, cmd.active)
         self.command = cmd
         self.command_time = now
+        self.command_skew = skew
         self.accepted_commands += 1
+        self.rejected_since_valid = 0
         return cmd
 
     def on_joint_state(self, names, positions, now: float) -> np.ndarray:
@@ -820,12 +885,31 @@ class TpikCore:
             return (STATE_HOLD_STALE_JOINT_STATES,
                     f"joint states are {age:.3f} s old (timeout {s.joint_state_timeout} s)")
         if self.command is None or self.command_time == -math.inf:
-            return STATE_HOLD_NO_COMMAND, "no valid task command received yet"
+            return STATE_HOLD_NO_COMMAND, self._refused("no valid task command received yet")
         age = now - self.command_time
         if age > s.command_timeout:
-            return (STATE_HOLD_STALE_COMMAND,
-                    f"last task command is {age:.3f} s old (timeout {s.command_timeout} s)")
+            return (STATE_HOLD_STALE_COMMAND, self._refused(
+                f"last task command is {age:.3f} s old (timeout {s.command_timeout} s)"))
         return None
+
+    def _refused(self, hold: str) -> str:
+        """A hold's status message with the commands refused since the last valid one."""
+        if not self.rejected_since_valid or self._refusal is None:
+            return hold
+        n = self.rejected_since_valid
+        exc = self._refusal[1]
+        what = f"{n} task command{'s' if n > 1 else ''} refused since the last valid one"
+        if isinstance(exc, ClockSkew):
+            return f"{exc.reason}: {what}; {hold}"
+        return f"{hold}; {what}, the last: {exc}"
+
+    def _skew_warning(self) -> str:
+        """``clock skew: ...`` if the command in force is off by half the tolerance, or ''."""
+        tol = self.settings.stamp_skew_tolerance
+        skew = self.command_skew
+        if skew is None or abs(skew) < SKEW_WARNING_FRACTION * tol:
+            return ""
+        return skew_text(skew, tol) + ": tracking; synchronise the clocks (chrony / NTP)"
 
     def tick(self, now: float) -> TickOutput:
         """One control cycle at time ``now``: never raises, never returns an unsafe vector."""
@@ -841,8 +925,10 @@ class TpikCore:
             v, problem = safe_velocities(result.joint_velocities, s.limits.max_velocity)
             if problem is not None:
                 return TickOutput(zeros, STATE_ERROR, f"{problem}; holding", result)
-            msg = "hold command (no task active)" if self.command.is_hold else ""
-            return TickOutput(v, STATE_TRACKING, msg, result)
+            parts = ["hold command (no task active)"] if self.command.is_hold else []
+            skew = self._skew_warning()
+            return TickOutput(v, STATE_TRACKING, "; ".join([*parts, skew] if skew else parts),
+                              result)
         except Exception as exc:  # a control cycle must never crash the node
             return TickOutput(zeros, STATE_ERROR, f"internal error: {type(exc).__name__}: {exc}")
 
