@@ -7,7 +7,9 @@ simulated servo, mgaxos_trajectory.teleop_sim) from scenario A's start pose.
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -25,7 +27,7 @@ from mgaxos_kinematics.node_logic import (
     command_to_targets,
 )
 from mgaxos_kinematics.tasks import TASK_NAMES
-from mgaxos_trajectory import rhythm
+from mgaxos_trajectory import _entry, rhythm
 from mgaxos_trajectory.runner import BOUND_TOLERANCE
 from mgaxos_trajectory.scenario import load_scenario
 from mgaxos_trajectory.teleop_logic import (
@@ -585,3 +587,15 @@ def test_frozen_targets_for_shutdown_and_command_check():
     checked_command(t, msg, model.limits)
     assert msg.header.frame_id == BASE_FRAME_ID
     command_to_targets(msg, model.limits)
+
+
+def test_teleop_node_script_without_ros_says_so(monkeypatch, capsys):
+    """``teleop_node`` starts through the package's launcher: without rclpy one line, exit 2."""
+    setup = (ROOT / "src" / "mgaxos_trajectory" / "setup.py").read_text()
+    assert re.search(r"'teleop_node = mgaxos_trajectory\._entry:teleop_main'", setup)
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "rclpy" else real(name, *a))
+    assert _entry.teleop_main() == 2
+    assert capsys.readouterr().err == ("teleop_node: ROS 2 Jazzy is not sourced: source "
+                                       "/opt/ros/jazzy/setup.bash\n")

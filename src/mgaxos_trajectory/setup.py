@@ -69,7 +69,7 @@ setup(
         'console_scripts': [
             # through a launcher that says "ROS 2 Jazzy is not sourced" instead of a traceback
             'trajectory_generator_node = mgaxos_trajectory._entry:main',
-            'teleop_node = mgaxos_trajectory.teleop_node:main',
+            'teleop_node = mgaxos_trajectory._entry:teleop_main',
             'mgaxos-sim = mgaxos_trajectory.simulate:main',
             'mgaxos-campaign = mgaxos_trajectory.campaign:main',
         ],
