@@ -804,3 +804,21 @@ def test_callback_load_counts_and_shares():
     assert "task_command 40 x, 200 us each, 0.8 %" in line
     assert "control_cycle 1 x, 1000 us each, 0.1 %" in line
     assert CallbackLoad(lambda: 0.0).summary().endswith("none")
+
+
+# ---------------------------------------------------------------------------- control link
+def test_control_link_reports_loss_once_and_the_return():
+    link = goal_logic.ControlLink(0.5)
+    assert link.check(100.0) is None  # nothing seen yet: nothing to report
+    assert "up" in link.status(0.0)
+    for k in range(1, 50):  # statuses at 100 Hz
+        assert link.status(0.01 * k) is None and link.check(0.01 * k) is None
+    assert link.check(0.49 + 0.5) is None  # exactly the timeout: not yet
+    lost = link.check(1.0)
+    assert lost.startswith("control computer lost: no TPIK status for 0.51 s (timeout 0.5 s)")
+    assert link.check(5.0) is None and link.state == "lost" and link.losses == 1  # once
+    back = link.status(6.0)
+    assert back.startswith("control computer back: TPIK status again after 5.51 s")
+    assert link.state == "up" and link.check(6.2) is None
+    with pytest.raises(ValueError):
+        goal_logic.ControlLink(0.0)

@@ -6,6 +6,8 @@
   done) and what it publishes in each state.
 * :func:`task_errors`: task error norms at a configuration (the approach check).
 * :func:`targets_to_command`: TaskTargets into a TaskCommand-like message (duck-typed).
+* :class:`ControlLink`: the command computer's watch on the control computer (TPIK status
+  messages arriving or not): lost after ``timeout`` of silence, back on the next one.
 * :func:`scenario_tpik_parameters` / :func:`scenario_servo_parameters`: a scenario file's
   solver and servo settings as TPIK / servo node parameters (used by the launch files so the
   control side runs what the scenario says).
@@ -31,6 +33,7 @@ from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
 from . import primitives as prim
 
 __all__ = [
+    "ControlLink",
     "GeneratorLogic",
     "GeneratorOutput",
     "default_config_dirs",
@@ -274,6 +277,48 @@ class GeneratorLogic:
 
 
 # ============================================================================ messages
+class ControlLink:
+    """Is the control computer there? Judged on the command computer from TPIK statuses.
+
+    The TPIK node publishes one status per control cycle. ``status(now)`` for each one
+    received, ``check(now)`` periodically; both return a line to log when the link changes,
+    else None. States: ``unknown`` (no status yet: nothing is reported, the control side may
+    not be started), ``up``, ``lost`` (no status for more than ``timeout`` [s] after one was
+    seen: the control computer or the network between them is gone). Times on one monotonic
+    clock [s]. The TPIK holds the arm on its own command timeout in any case; this is what the
+    command side knows about it.
+    """
+
+    def __init__(self, timeout: float) -> None:
+        if not (math.isfinite(timeout) and timeout > 0.0):
+            raise ValueError(f"timeout must be finite and > 0 s, got {timeout}")
+        self.timeout = float(timeout)
+        self.state = "unknown"
+        self.last: float | None = None
+        self.lost_at: float | None = None
+        self.losses = 0
+
+    def status(self, now: float) -> str | None:
+        """A TPIK status arrived at ``now``."""
+        before, last = self.state, self.last
+        self.last, self.state = now, "up"
+        if before == "unknown":
+            return "control computer up: TPIK status received"
+        if before == "lost":
+            return (f"control computer back: TPIK status again after {now - last:.2f} s "
+                    f"without (lost for {now - self.lost_at:.2f} s)")
+        return None
+
+    def check(self, now: float) -> str | None:
+        """Report the loss once, when the silence first exceeds ``timeout``."""
+        if self.state != "up" or now - self.last <= self.timeout:
+            return None
+        self.state, self.lost_at = "lost", now
+        self.losses += 1
+        return (f"control computer lost: no TPIK status for {now - self.last:.2f} s (timeout "
+                f"{self.timeout:g} s); its TPIK holds the arm on its own command timeout")
+
+
 def targets_to_command(targets: TaskTargets | None, msg) -> Any:
     """Fill a TaskCommand-like ``msg`` (header left to the caller) from ``targets``.
 

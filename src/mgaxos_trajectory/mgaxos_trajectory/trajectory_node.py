@@ -16,6 +16,10 @@ Interfaces (relative names, remappable):
                                        rhythm feedback of scenario B)
 ``~/goal`` (sub)                       mgaxos_msgs/msg/TaskCommand used as a goal: its active
                                        tasks' targets (rates ignored); frame ``mgaxos_base``
+``mgaxos/tpik_status`` (sub)           mgaxos_msgs/msg/TpikStatus: the control computer's
+                                       heartbeat; no status for ``control_timeout`` after one
+                                       was seen logs "control computer lost", the next one
+                                       "control computer back" (the generator keeps playing)
 ``~/start``, ``~/stop``, ``~/reset``   std_srvs/Trigger: start or resume; pause (publishes
                                        HOLD commands: zero velocity); back to t = 0, idle
 =====================================  ========================================================
@@ -65,10 +69,10 @@ from mgaxos_kinematics.node_logic import (
 from mgaxos_kinematics.ros_main import run_node
 from mgaxos_kinematics.tasks import InvalidTargets, TaskTargets
 from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles
-from mgaxos_msgs.msg import TaskCommand
+from mgaxos_msgs.msg import TaskCommand, TpikStatus
 
 from . import goal_logic
-from .goal_logic import GeneratorLogic, plan_goal, targets_to_command, task_errors
+from .goal_logic import ControlLink, GeneratorLogic, plan_goal, targets_to_command, task_errors
 from .primitives import TrajectoryError
 from .scenario import ScenarioError, load_scenario
 
@@ -114,6 +118,9 @@ def trajectory_param_specs() -> list[ParamSpec]:
                   type_name="double"),
         ParamSpec("allow_out_of_range", False,
                   "goal mode model: accept link lengths outside their adjustment ranges"),
+        ParamSpec("control_timeout", 0.5,
+                  "report the control computer lost after this long without a TPIK status [s] "
+                  "(50 periods of the 100 Hz TPIK)", 0.01, 60.0, read_only=True),
     ]
     for name in LENGTH_RANGES:
         specs.append(ParamSpec(f"link_lengths.{name}", float(getattr(lengths, name)),
@@ -179,6 +186,8 @@ class TrajectoryGeneratorNode(Node):
         self._pub = self.create_publisher(TaskCommand, "mgaxos/task_command", 10)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, 10)
         self.create_subscription(TaskCommand, "~/goal", self._on_goal, 10)
+        self._control = ControlLink(self._values["control_timeout"])
+        self.create_subscription(TpikStatus, "mgaxos/tpik_status", self._on_status, 10)
         self.create_service(Trigger, "~/start", self._srv(self._logic.start))
         self.create_service(Trigger, "~/stop", self._srv(self._logic.stop))
         self.create_service(Trigger, "~/reset", self._srv(self._reset))
@@ -295,8 +304,16 @@ class TrajectoryGeneratorNode(Node):
             return
         self.get_logger().info(self._start_goal(goal))
 
+    def _on_status(self, msg: TpikStatus) -> None:
+        line = self._control.status(time.monotonic())
+        if line is not None:
+            self.get_logger().info(line)
+
     def _on_timer(self) -> None:
         now = time.monotonic()
+        lost = self._control.check(now)
+        if lost is not None:
+            self.get_logger().warning(lost)
         dt = min(max(now - self._last_tick, 0.0), 10 * self._period)
         self._last_tick = now
         out = self._logic.step(dt, self._q, self._qd)
