@@ -79,8 +79,12 @@ THROTTLE_S = 1.0  # tpik_node's LogThrottle period
 def generate_test_description():
     tpik = launch_ros.actions.Node(
         package="mgaxos_kinematics", executable="tpik_node", name="tpik", output="screen",
+        # stamp_skew_tolerance: the stream's stamps follow its planned 1 ms timeline; on a
+        # loaded host the publishing loop can fall seconds behind it, and the node would then
+        # rightly refuse the valid commands as skewed (tested in test_two_hosts): not here
         parameters=[{"allow_out_of_range": True, "command_timeout": 0.2,
-                     "joint_state_timeout": 0.1, "rate_hz": RATE_HZ}],
+                     "joint_state_timeout": 0.1, "rate_hz": RATE_HZ,
+                     "stamp_skew_tolerance": 60.0}],
     )
     return launch.LaunchDescription([
         *(launch.actions.SetEnvironmentVariable(k, v) for k, v in DDS_ENV.items()),
