@@ -92,7 +92,7 @@ for i in $(seq 1 "$runs"); do
         failed=$((failed + 1))
         verdict="FAILED (colcon test exit $rc_test, test-result exit $rc_result)"
         mkdir -p "$work/failed-$i"
-        cp -r build/*/test_results "$work/failed-$i/" 2>/dev/null || true
+        cp -rL log/latest_test "$work/failed-$i/log" 2>/dev/null || true
         colcon test-result --verbose >"$work/failed-$i/verbose.txt" 2>&1 || true
         mv "$work/test-$i.log" "$work/failed-$i/"
     fi

@@ -276,7 +276,7 @@ class TestTpikHostileCommands(unittest.TestCase):
 
     # -- tests (run in name order) -----------------------------------------------------------
     def test_1_tracks_a_valid_command(self):
-        self.last_status(timeout=20.0)
+        self.last_status(timeout=180.0)  # a cold start compiles numba kernels
         target = self.target([0.0, -0.03, 0.02])
         err0 = np.linalg.norm(target - self.handle())
         self.stream(target, 1.5)

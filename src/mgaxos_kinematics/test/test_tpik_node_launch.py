@@ -180,7 +180,8 @@ class TestTpikNode(unittest.TestCase):
 
     # -- tests (run in name order) ------------------------------------------------------------
     def test_1_holds_without_a_command(self):
-        st = self.wait_state(TpikStatus.STATE_HOLD_NO_COMMAND, timeout=10.0)
+        # a cold start (clean clone, loaded host) compiles the numba kernels first: minutes
+        st = self.wait_state(TpikStatus.STATE_HOLD_NO_COMMAND, timeout=180.0)
         self.assertEqual(list(st.task_names),
                          ["scapula", "handle_position", "handle_rotation", "sew"])
         time.sleep(0.05)

@@ -162,7 +162,7 @@ def run_cycles(flooder: _Flooder, node: str, cycles: int, signals: list[int], ou
         log = out / f"{node}-{i:04d}.log"
         flooder.clear()
         proc = _Proc(node, argv, env, log)
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + 180.0  # a cold start compiles numba kernels
         while node not in flooder.node_names() and proc.alive() and time.monotonic() < deadline:
             time.sleep(0.02)
         # tpik: until its velocity commands reach us, else its zero on exit could be lost to

@@ -311,7 +311,7 @@ class TestFaults(unittest.TestCase):
 
     # -- tests (run in name order) ----------------------------------------------------------
     def test_1_up_and_holding(self):
-        self.wait(lambda: self.state() is not None and self.joint_states, 20.0,
+        self.wait(lambda: self.state() is not None and self.joint_states, 180.0,
                   "tpik status and servo joint states")
         self.wait(lambda: self.state() == TpikStatus.STATE_HOLD_NO_COMMAND, 10.0, "hold")
         type(self).home = self.handle()
@@ -344,7 +344,7 @@ class TestFaults(unittest.TestCase):
             # restart where the arm is (an encoder does not jump back to the start pose)
             n0 = len(self.since("joint_states", 0.0))
             self.start_servo(np.degrees(q_last))
-            self.wait(lambda: len(self.since("joint_states", 0.0)) > n0, 30.0, "servo back")
+            self.wait(lambda: len(self.since("joint_states", 0.0)) > n0, 120.0, "servo back")
             t_back = time.monotonic()
             with self.lock:
                 q_first = self.joint_states[n0][1]
@@ -358,7 +358,7 @@ class TestFaults(unittest.TestCase):
         self.cmd_pub.publish(_task_command(self.home))
         time.sleep(0.5)  # the test's own commands have timed out
         gen = self.start_generator()
-        self.wait(lambda: "trajectory_generator" in self.node.get_node_names(), 30.0,
+        self.wait(lambda: "trajectory_generator" in self.node.get_node_names(), 120.0,
                   "trajectory_generator up")
         goal = _task_command(self.handle() + np.array([0.0, -0.04, 0.0]))
         goal.header.stamp.sec = goal.header.stamp.nanosec = 0

@@ -85,7 +85,7 @@ class TestScenarioA(unittest.TestCase):
         cls.thread.join(timeout=2.0)
 
     def test_scenario_a_runs(self):
-        end = time.monotonic() + 30.0
+        end = time.monotonic() + 180.0  # a cold start compiles numba kernels
         while time.monotonic() < end and (
                 not self.states or self.status is None
                 or self.status.state != TpikStatus.STATE_TRACKING):

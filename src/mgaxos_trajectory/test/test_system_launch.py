@@ -125,7 +125,7 @@ class TestSystem(unittest.TestCase):
         return fut.result()
 
     def test_1_nodes_up_and_holding(self):
-        self.wait(lambda: self.js is not None and self.status is not None, 20.0,
+        self.wait(lambda: self.js is not None and self.status is not None, 180.0,
                   "joint states and status")
         self.assertEqual(tuple(self.js.name), JOINT_NAMES)
         names = set()

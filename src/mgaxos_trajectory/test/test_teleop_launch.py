@@ -274,7 +274,7 @@ class TestTeleop(unittest.TestCase):
 
     # -- tests (run in name order) ----------------------------------------------------------
     def test_1_up_and_frozen_at_the_measured_pose(self):
-        self.wait(lambda: self.states and self.commands and self.status is not None, 30.0,
+        self.wait(lambda: self.states and self.commands and self.status is not None, 180.0,
                   "joint states, task commands and status")
         names = set()
         end = time.monotonic() + 10.0
