@@ -19,6 +19,7 @@
   <exec_depend>mgaxos_kinematics</exec_depend>
   <exec_depend>mgaxos_msgs</exec_depend>
   <exec_depend>mgaxos_servo_sim</exec_depend>
+  <exec_depend>python3-aiohttp</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -53,6 +53,20 @@ for target, files in (
 ):
     if files:
         data_files.append((target, files))
+# the console's page, and three.js from its npm package when `npm ci` was run in web/ first
+# (docs/console.md; node_modules is not in git)
+WEB = os.path.join(HERE, 'web')
+THREE = os.path.join(WEB, 'node_modules', 'three')
+for target, patterns in (
+    ('web', ['*.html', '*.js', '*.css']),
+    ('web/node_modules/three', ['package.json', 'LICENSE']),
+    ('web/node_modules/three/build', ['build/three.module.js', 'build/three.core.js']),
+    ('web/node_modules/three/examples/jsm/controls', ['examples/jsm/controls/OrbitControls.js']),
+):
+    root = WEB if target == 'web' else THREE
+    files = _glob(*(os.path.join(root, p) for p in patterns))
+    if files:
+        data_files.append(('share/' + PACKAGE + '/' + target, files))
 
 setup(
     name=PACKAGE,
@@ -63,13 +77,15 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=data_files,
     install_requires=['numpy>=1.24', 'pyyaml', 'matplotlib', 'rosbags'],
-    extras_require={'test': ['pytest', 'hypothesis']},
+    # console: the operator console's web server (rosdep key python3-aiohttp under ROS)
+    extras_require={'test': ['pytest', 'hypothesis', 'aiohttp>=3.8'], 'console': ['aiohttp>=3.8']},
     zip_safe=True,
     entry_points={
         'console_scripts': [
             # through a launcher that says "ROS 2 Jazzy is not sourced" instead of a traceback
             'trajectory_generator_node = mgaxos_trajectory._entry:main',
             'teleop_node = mgaxos_trajectory._entry:teleop_main',
+            'console_node = mgaxos_trajectory.console_node:main',
             'mgaxos-sim = mgaxos_trajectory.simulate:main',
             'mgaxos-campaign = mgaxos_trajectory.campaign:main',
         ],
