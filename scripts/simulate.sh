@@ -24,6 +24,13 @@ mgaxos_pip_install simulate \
     -e src/mgaxos_trajectory \
     matplotlib pyyaml rosbags
 
-echo "== running: mgaxos-sim --scenario all --out results${*:+ $*}"
-"$MGAXOS_VENV/bin/mgaxos-sim" --scenario all --out results "$@"
+# the defaults, unless the extra arguments give their own
+defaults=(--scenario all --out results)
+for arg in "$@"; do
+    case "$arg" in
+        --out|--out=*) defaults=(--scenario all) ;;
+    esac
+done
+echo "== running: mgaxos-sim ${defaults[*]}${*:+ $*}"
+"$MGAXOS_VENV/bin/mgaxos-sim" "${defaults[@]}" "$@"
 # mgaxos-sim itself prints where the results are.

@@ -244,6 +244,7 @@ def test_cases_are_a_pure_function_of_seed_and_index():
     assert json.dumps(C._jsonable(a.raw)) != json.dumps(C._jsonable(c.raw))
 
 
+@pytest.mark.slow
 def test_cases_start_inside_the_safe_range_and_fig4_cases_hold_the_pose_targets():
     for i in range(60):
         spec = C.make_case(SEED, i, MODEL)
@@ -311,6 +312,7 @@ def test_replay_reproduces_a_campaign_trajectory(campaign):
     assert res["steps"] == C.make_case(SEED, res["index"], MODEL).steps
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_the_number_of_processes():
     a = C.run_trajectory_campaign(6, 11, jobs=1, chunk=2)
     b = C.run_trajectory_campaign(6, 11, jobs=2, chunk=2)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import csv
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -330,3 +331,21 @@ def test_cli_bad_field_names_the_field_and_the_value(tmp_path, capsys):
     assert main(["--scenario", "A", "--config-dir", str(config), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "solver.dt: expected a number, got 'fast'" in err and err.count("\n") == 1
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
+                    reason="root writes into read-only directories")
+def test_cli_read_only_out_is_one_line(tmp_path, capsys):
+    config = _short_config(tmp_path, {"A": 0.3}, keep_variants=False)
+    out = tmp_path / "ro"
+    out.mkdir()
+    out.chmod(0o500)
+    try:
+        code = main(["--scenario", "A", "--config-dir", str(config), "--out", str(out),
+                     "--no-bag", "--no-plots"])
+    finally:
+        out.chmod(0o700)
+    cap = capsys.readouterr()
+    assert code == 2
+    assert cap.err == f"mgaxos-sim: error: --out {out}: the directory is not writable\n"
+    assert "results are in" not in cap.out

@@ -46,12 +46,19 @@ def run_a_short():
     return log, summarize(log)
 
 
+#: The figures read back: every figure of B, and those of A whose content differs in kind
+#: (its ~90 deg rotation, its joint-6 stop, its arm pointing forward, its bound on m1).
+CASES = [("B", name) for name in BUILDERS] + [
+    ("A", name) for name in ("manipulability.png", "rotation_sew.png", "joint_angles.png",
+                             "stick_figure.png")
+]
+
+
 @pytest.fixture(scope="module")
 def figures(run_a_short, run_b):
-    """Every scenario figure of both runs, built and drawn once: {(A|B, file name): Figure}."""
+    """The figures of CASES, each built and drawn once: {(A|B, file name): Figure}."""
     runs = {"A": run_a_short, "B": run_b[1:]}
-    out = {(which, name): _drawn(build(*runs[which]))
-           for which in runs for name, (build, _) in BUILDERS.items()}
+    out = {(which, name): _drawn(BUILDERS[name][0](*runs[which])) for which, name in CASES}
     yield out
     for fig in out.values():
         _close(fig)
@@ -74,9 +81,8 @@ def test_the_builders_are_the_scenario_figures():
     assert set(BUILDERS) == set(plots.SCENARIO_FIGURES)
 
 
-@pytest.mark.parametrize("name", list(BUILDERS))
-@pytest.mark.parametrize("which", ["A", "B"])
-def test_panels_tick_labels_and_fonts(name, which, figures):
+@pytest.mark.parametrize("which, name", CASES)
+def test_panels_tick_labels_and_fonts(which, name, figures):
     fig = figures[which, name]
     panels = BUILDERS[name][1]
     axes = _data_axes(fig)
