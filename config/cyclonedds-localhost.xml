@@ -11,7 +11,9 @@
   this file; the values below agree with those, and this file additionally pins the interface
   to loopback so the settings hold even where the discovery range is not set.
   On macOS the loopback interface is "lo0", not "lo".
-  For a real two-machine command/control split, do not use this file: see README.md.
+  For a real two-machine command/control split, do not use this file: the launch arguments
+  dds_interface:=<name> dds_peers:=<addr>,<addr> generate a profile of the same shape for that
+  link (docs/two_machines.md).
 -->
 <CycloneDDS xmlns="https://cdds.io/config"
             xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"

@@ -11,11 +11,9 @@
 #                                             loopback interface only, multicast off
 #   ROS_DOMAIN_ID (kept if already set, else 0)
 #
-# For a real two-machine command/control split, undo it on both machines:
-#   unset CYCLONEDDS_URI
-#   export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-#   export ROS_DOMAIN_ID=<the same id on both machines>
-# (see README.md, "DDS on loopback").
+# For a real two-machine command/control split keep it sourced and give the launch files the
+# interface and both machines' addresses (dds_interface:=<name> dds_peers:=<a>,<b>): their
+# nodes then use a profile generated for that link, multicast off (docs/two_machines.md).
 #
 # Works from any cwd, in bash and zsh; safe under `set -euo pipefail`; idempotent.
 

@@ -27,7 +27,7 @@ one JSON object per line on stdin with one JSON line on stdout (logs go to stder
                   matching velocity command after it (node_campaign's method)
 ``set_rate``      set the tpik node's ``rate_hz`` (its parameter service)
 ``rate``          the TPIK's achieved rate over ``seconds`` while a 100 Hz circle is streamed,
-                  from the status header stamps (the tpik node's clock), and the reception rate
+                  from the status header stamps (the tpik node's clock)
 ``quit``          end the process
 ================  ==============================================================================
 
@@ -345,14 +345,18 @@ class Probe:
         res = fut.result().results[0]
         return {"ok": bool(res.successful), "reason": res.reason}
 
-    def op_rate(self, seconds: float) -> dict:
-        t0 = time.monotonic()
+    def op_rate(self, seconds: float, settle: float = 0.5) -> dict:
+        """Statuses stamped in the window (after ``settle`` s for what is still on its way),
+        and how many of them this host received while it lasted (``received_in_window``)."""
+        w0 = time.time_ns()
         self.op_stream(seconds, circle=True)
-        t1 = time.monotonic()
+        t1, w1 = time.monotonic(), time.time_ns()
+        time.sleep(settle)
+        lo = w0 + 200_000_000  # the rate change has taken effect
         with self.lock:
-            sts = [r for r in self.records["status"] if t0 + 0.2 < r[0] <= t1]
+            sts = [r for r in self.records["status"] if lo < r[1] <= w1]
         out = rate_from_stamps([r[1] * 1e-9 for r in sts])
-        out["received_hz"] = len(sts) / max(t1 - t0 - 0.2, 1e-9)
+        out["received_in_window"] = sum(1 for r in sts if r[0] <= t1)
         return out
 
     def shutdown(self) -> None:

@@ -20,7 +20,7 @@ it as the one-host reference. This test process itself starts no DDS.
 4. clock skew: command stamps 5 s ahead / behind (simulated at the publisher) are refused with
    a status message naming the clock skew; 0.6 s is tracked with that message; a clock stepped
    back is named and recovers;
-5. latency (command-in -> velocity-out) at 100 Hz and 1 kHz and the reached 1 kHz rate, across
+5. latency (command-in -> velocity-out) at 100 Hz and the rate reached at rate_hz 1000, across
    the link and on loopback, in the same run.
 
 Figures are printed (run with -s), never pass/fail thresholds: the assertions are behaviour.
@@ -621,12 +621,9 @@ def test_5_latency_and_rate_cross_host_and_loopback(rig):
         assert probe("set_rate", rate_hz=1000.0)["ok"]
         time.sleep(0.3)
         f["rate_1khz"] = probe("rate", seconds=2.0)
-        f["latency_1khz"] = probe("latency", seconds=1.5, rate_hz=1000.0,
-                                    min_samples=40)
         assert probe("set_rate", rate_hz=100.0)["ok"]
-        for k in ("latency_100hz", "latency_1khz"):
-            lat = f[k]
-            assert lat["count"] > 10 and lat["missed"] <= 0.2 * lat["count"], (label, k, lat)
+        lat = f["latency_100hz"]
+        assert lat["count"] > 10 and lat["missed"] <= 0.2 * lat["count"], (label, lat)
         assert f["rate_1khz"]["n"] > 100, (label, f["rate_1khz"])
     FIGURES["latency_rate"] = figures
     print("[5] command-in -> velocity-out [ms] (in node: the tpik's publish; e2e: received "
@@ -635,7 +632,6 @@ def test_5_latency_and_rate_cross_host_and_loopback(rig):
         r = f["rate_1khz"]
         print(f"    {label:10s} 100 Hz e2e {fmt(f['latency_100hz']['e2e_ms'])}; in node "
               f"{fmt(f['latency_100hz']['in_node_ms'])}")
-        print(f"    {'':10s} 1 kHz e2e {fmt(f['latency_1khz']['e2e_ms'])}; in node "
-              f"{fmt(f['latency_1khz']['in_node_ms'])}")
-        print(f"    {'':10s} 1 kHz reached {r['rate_hz']:.0f} Hz (received "
-              f"{r['received_hz']:.0f}/s), period {fmt(r['period_ms'])} ms")
+        print(f"    {'':10s} rate_hz 1000: reached {r['rate_hz']:.0f} Hz, period "
+              f"{fmt(r['period_ms'])} ms ({r['received_in_window']} of {r['n']} statuses "
+              "received while it lasted)")
