@@ -343,8 +343,11 @@ class TestConsole(unittest.TestCase):
         self.wait_at_rest()
         b.press(fwd)
         self.wait(lambda: self.last_velocity() > MOVING, 5.0, "motion")
+        x, y = b.center("#stop")
+        b.mouse("moved", x, y)
         t_click = time.monotonic()
-        b.click("#stop")
+        b.mouse("pressed", x, y)
+        b.mouse("released", x, y)
 
         def stopped_at():
             with self.lock:
