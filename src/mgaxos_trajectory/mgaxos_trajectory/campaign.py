@@ -2226,8 +2226,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--out", default="results/campaign", help="output directory")
     p.add_argument("--quick", action="store_true",
-                   help="a short version (about 3 min on 2 cores; the default run takes "
-                        "about 11 min with --jobs 2)")
+                   help="a short version: 400 trajectories, a 300 s long run, 1000 fuzzing "
+                        "cases (3-5 min on 2 cores: 182 s and 308 s measured, the machine "
+                        "loaded; the default run took 10.8 min with --jobs 2)")
     p.add_argument("--jobs", type=_count(1), default=None,
                    help="worker processes for the trajectories (default: min(2, CPUs))")
     p.add_argument("--replay", type=_count(0), default=None, metavar="INDEX",
