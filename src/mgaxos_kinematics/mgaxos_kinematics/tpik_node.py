@@ -174,10 +174,6 @@ class TpikNode(Node):
             self.get_logger().warning(warning)
         self._core = TpikCore(settings)
         self._throttle = LogThrottle(1.0)
-        warm = self._core.warm_up()  # before the timer: the first cycle must not compile
-        kernels = "compiled kernels" if settings.model.compiled else "numpy"
-        self.get_logger().info(f"solver ready in {warm:.2f} s ({kernels})")
-
         self._vel_pub = self.create_publisher(
             Float64MultiArray, "mgaxos/velocity_controller/commands", 10
         )
@@ -189,6 +185,12 @@ class TpikNode(Node):
             JointState, "joint_states", self._on_joint_state, JOINT_STATE_QUEUE_DEPTH)
         self.create_service(Trigger, "~/stop", self._on_stop)
         self.create_service(Trigger, "~/resume", self._on_resume)
+        # after the subscriptions (inputs queue, discovery proceeds) and before the timer: the
+        # first solve compiles the numba kernels or loads them, which must not happen in the
+        # first control cycle
+        warm = self._core.warm_up()
+        kernels = "compiled kernels" if settings.model.compiled else "numpy"
+        self.get_logger().info(f"solver ready in {warm:.2f} s ({kernels})")
         self._timer = self.create_timer(1.0 / settings.rate_hz, self._on_timer)
         self._last_state: int | None = None
         self.add_pre_set_parameters_callback(integers_as_doubles(self._specs))

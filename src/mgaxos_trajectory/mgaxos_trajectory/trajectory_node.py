@@ -180,9 +180,6 @@ class TrajectoryGeneratorNode(Node):
             except (LinkLengthError, InvalidTargets) as exc:
                 self.get_logger().fatal(f"invalid parameters: {exc}")
                 raise
-        # the first kinematics call compiles the numba kernels (or loads their cache): here,
-        # not in the first control period of a goal move
-        self._model.evaluate(READY_POSE[None])
         self._pub = self.create_publisher(TaskCommand, "mgaxos/task_command", 10)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, 10)
         self.create_subscription(TaskCommand, "~/goal", self._on_goal, 10)
@@ -191,6 +188,10 @@ class TrajectoryGeneratorNode(Node):
         self.create_service(Trigger, "~/start", self._srv(self._logic.start))
         self.create_service(Trigger, "~/stop", self._srv(self._logic.stop))
         self.create_service(Trigger, "~/reset", self._srv(self._reset))
+        # the first kinematics call compiles the numba kernels (or loads their cache): here,
+        # after the subscriptions (inputs queue meanwhile) and not in the first control period
+        # of a goal move
+        self._model.evaluate(READY_POSE[None])
         self._period = 1.0 / self._values["rate_hz"]
         self._last_tick = time.monotonic()
         self._timer = self.create_timer(self._period, self._on_timer)

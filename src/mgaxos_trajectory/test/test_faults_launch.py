@@ -384,7 +384,11 @@ class TestFaults(unittest.TestCase):
               if j[2] > settled_ns + 50_000_000]
         self.assertEqual(late, [], "non-zero velocity after the command timeout")
         self.assertTrue(sts)
-        self.assertTrue(all(s[2] == TpikStatus.STATE_HOLD_STALE_COMMAND for s in sts))
+        # every status holds; a loaded host may also age the servo's joint states past their
+        # 0.1 s timeout for a moment, which is a hold too (zero velocity, asserted above)
+        holds = {TpikStatus.STATE_HOLD_STALE_COMMAND, TpikStatus.STATE_HOLD_STALE_JOINT_STATES}
+        self.assertEqual({s[2] for s in sts} - holds, set(), "not holding")
+        self.assertIn(TpikStatus.STATE_HOLD_STALE_COMMAND, {s[2] for s in sts})
         self.assertLess(np.max(np.abs(qs[-1] - qs[0])), 1e-9, "the arm moved while holding")
         print(f"[generator kill] first zero velocity published "
               f"{1e-6 * (first_zero - t_kill_ns):.1f} ms after SIGKILL (command timeout "

@@ -178,8 +178,10 @@ class TestSystem(unittest.TestCase):
         o.x, o.y, o.z, o.w = float(x), float(y), float(z), float(w)
         msg.handle_position_active = msg.handle_rotation_active = True
         n0 = len(self.commands)
+        # published once: only after the generator's goal subscription is matched
+        self.wait(lambda: self.goal_pub.get_subscription_count() > 0, 60.0, "goal subscriber")
         self.goal_pub.publish(msg)
-        self.wait(lambda: np.linalg.norm(goal_p - self.handle()) < 0.003, 8.0, "goal reached")
+        self.wait(lambda: np.linalg.norm(goal_p - self.handle()) < 0.003, 30.0, "goal reached")
         self.assertGreater(len(self.commands), n0 + 50)  # streamed by the generator
         speeds = [math.hypot(c.handle_linear_velocity.x, c.handle_linear_velocity.y,
                              c.handle_linear_velocity.z) for c in self.commands[n0:]]
