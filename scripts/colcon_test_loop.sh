@@ -61,6 +61,12 @@ source "$ROS_SETUP"
 set -u
 # shellcheck source=scripts/env.sh
 source scripts/env.sh
+if [ -f src/mgaxos_trajectory/web/package.json ]; then  # as .ci/run: the console's three.js
+    (cd src/mgaxos_trajectory/web && npm ci --no-audit --no-fund >"$work/npm.log" 2>&1) || {
+        echo "npm ci failed: see $work/npm.log" >&2
+        exit 1
+    }
+fi
 echo "== colcon build"
 colcon build --event-handlers console_cohesion- >"$work/build.log" 2>&1 || {
     echo "colcon build failed: see $work/build.log" >&2
