@@ -104,6 +104,30 @@ def test_first_matching_skips_older_and_non_matching_records():
     assert nc.first_matching(recs, 400, True) is None
 
 
+def test_measure_latency_matches_each_command_with_its_velocity():
+    """A fake tpik: each command is answered 2 ms later (source) and received 3 ms later,
+    except every third HOLD, which is never answered (a miss)."""
+    import threading
+
+    records, lock, sent = [], threading.Lock(), []
+
+    def send(move: bool) -> int:
+        t = 1_000_000_000 + 10_000_000 * len(sent)
+        sent.append(move)
+        with lock:  # a stale record of the other kind first: must be skipped
+            records.append(nc.VelocityRecord(t + 1_000_000, t + 1_000_000, not move))
+            if move or len(sent) % 6:
+                records.append(nc.VelocityRecord(t + 2_000_000, t + 3_000_000, move))
+        return t
+
+    e2e, in_node, count, missed = nc.measure_latency(send, records, lock, 0.05, lambda: 0.0,
+                                                     min_samples=12, timeout=0.002)
+    assert count == len(sent) >= 12 and count % 2 == 0 and sent[:2] == [True, False]
+    assert missed == sum(1 for i, move in enumerate(sent, 1) if not move and i % 6 == 0) >= 2
+    assert len(e2e) == len(in_node) == count - missed
+    assert e2e == pytest.approx([3.0] * len(e2e)) and in_node == pytest.approx([2.0] * len(e2e))
+
+
 def test_log_line_bound():
     assert nc.log_line_bound(5, 3.0) == 5 * 4
     assert nc.log_line_bound(5, 3.2) == 5 * 5

@@ -51,16 +51,22 @@ def loopback_dds_environment(config_dir, domain_id: int | None = None) -> dict[s
     Raises:
         FileNotFoundError: if ``config_dir`` has no profile: nothing may then start DDS.
     """
-    profile = Path(config_dir) / DDS_PROFILE
+    return _cyclone_environment(Path(config_dir) / DDS_PROFILE, "LOCALHOST", domain_id,
+                                "loopback ")
+
+
+def _cyclone_environment(profile: Path, discovery_range: str, domain_id,
+                         what: str = "") -> dict[str, str]:
+    """Cyclone DDS with ``profile``, the discovery range, and the domain if given."""
     if not profile.is_file():
-        raise FileNotFoundError(f"no DDS loopback profile {profile}")
+        raise FileNotFoundError(f"no DDS {what}profile {profile}")
     env = {
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": discovery_range,
         "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp",
         "CYCLONEDDS_URI": "file://" + str(profile.resolve()),
     }
     if domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(int(domain_id))
+        env["ROS_DOMAIN_ID"] = str(_domain(domain_id))
     return env
 
 
@@ -185,17 +191,7 @@ def network_dds_environment(profile, domain_id: int | None = None) -> dict[str, 
     index settings that agree with the profile (LOCALHOST would add a localhost peer, OFF a
     discovery tag that no other host has). The caller also drops :data:`DISCOVERY_OVERRIDES`.
     """
-    path = Path(profile)
-    if not path.is_file():
-        raise FileNotFoundError(f"no DDS profile {path}")
-    env = {
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
-        "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp",
-        "CYCLONEDDS_URI": "file://" + str(path.resolve()),
-    }
-    if domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(_domain(domain_id))
-    return env
+    return _cyclone_environment(Path(profile), "SUBNET", domain_id)
 
 
 def launch_dds_environment(config_dir, *, localhost: bool, interface: str = "",

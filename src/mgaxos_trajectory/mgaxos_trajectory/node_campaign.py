@@ -111,6 +111,7 @@ __all__ = [
     "hostile_schedule",
     "log_line_bound",
     "main",
+    "measure_latency",
     "rate_from_stamps",
     "rate_within",
     "render_markdown",
@@ -218,6 +219,45 @@ def first_matching(records: Sequence, t_pub_ns: int, nonzero: bool, start: int =
         if r.source_ns > t_pub_ns and r.nonzero == nonzero:
             return i
     return None
+
+
+def measure_latency(send: Callable[[bool], int], records: list, lock, seconds: float,
+                    pause: Callable[[], float], min_samples: int = 0, timeout: float = 0.5):
+    """The latency loop of the module docstring: ``send(True)`` (a move) and ``send(False)``
+    (a HOLD) in turn, each returning its ``t_pub`` [ns]; after each, the first of ``records``
+    (:class:`VelocityRecord` s appended under ``lock`` by a subscription) that it produced
+    (:func:`first_matching`, waited for up to ``timeout`` [s]), then ``pause()`` [s] of sleep.
+    Runs for ``seconds``, and longer (up to 4 times) until ``min_samples`` were sent.
+
+    Returns:
+        (e2e_ms, in_node_ms, count, missed): reception and source stamps minus ``t_pub`` [ms]
+        of the matched ones, how many were sent and how many matched nothing.
+    """
+    e2e, in_node = [], []
+    count = missed = 0
+    t_start = time.monotonic()
+    while (time.monotonic() < t_start + seconds
+           or (count < min_samples and time.monotonic() < t_start + 4 * seconds)):
+        for move in (True, False):
+            with lock:
+                start = len(records)
+            t_pub = send(move)
+            found = None
+            deadline = time.monotonic() + timeout
+            while found is None and time.monotonic() < deadline:
+                with lock:
+                    idx = first_matching(records, t_pub, move, start)
+                    found = None if idx is None else records[idx]
+                if found is None:
+                    time.sleep(0.0002)
+            count += 1
+            if found is None:
+                missed += 1
+            else:
+                e2e.append((found.received_ns - t_pub) * 1e-6)
+                in_node.append((found.source_ns - t_pub) * 1e-6)
+            time.sleep(pause())
+    return e2e, in_node, count, missed
 
 
 def log_line_bound(n_keys: int, window_s: float, period_s: float = LOG_THROTTLE_PERIOD) -> int:
@@ -1153,39 +1193,20 @@ class _Campaign:
     def latency(self, label: str, nominal: float, seconds: float):
         rig = self.rig
         period = 1.0 / nominal
-        e2e, in_node, missed = [], [], 0
         t_start = time.monotonic()
         # start from a HOLD whose zero velocity was seen
         rig.publish_hold()
         time.sleep(0.05)
-        side = 1.0
-        end = time.monotonic() + seconds
-        count = 0
-        while time.monotonic() < end:
-            for move in (True, False):
-                with rig.lock:
-                    start = len(rig.velocities)
-                if move:
-                    here = rig.handle()
-                    side = -side
-                    t_pub = rig.publish_valid(here + np.array([0.0, 0.01 * side, 0.0]))
-                else:
-                    t_pub = rig.publish_hold()
-                found = None
-                deadline = time.monotonic() + 0.5
-                while found is None and time.monotonic() < deadline:
-                    with rig.lock:
-                        idx = first_matching(rig.velocities, t_pub, move, start)
-                        found = None if idx is None else rig.velocities[idx]
-                    if found is None:
-                        time.sleep(0.0002)
-                count += 1
-                if found is None:
-                    missed += 1
-                else:
-                    e2e.append((found.received_ns - t_pub) * 1e-6)
-                    in_node.append((found.source_ns - t_pub) * 1e-6)
-                time.sleep(rig.rng.uniform(0.0, 2.0 * period))
+        side = [1.0]
+
+        def send(move: bool) -> int:
+            if not move:
+                return rig.publish_hold()
+            side[0] = -side[0]
+            return rig.publish_valid(rig.handle() + np.array([0.0, 0.01 * side[0], 0.0]))
+
+        e2e, in_node, count, missed = measure_latency(
+            send, rig.velocities, rig.lock, seconds, lambda: rig.rng.uniform(0.0, 2.0 * period))
         v = []
         if missed:
             v.append(Violation(label, f"{missed} of {count} commands produced no matching "

@@ -57,8 +57,8 @@ from .node_campaign import (
     VelocityRecord,
     _circle,
     _paper_model,
-    first_matching,
     hold_command,
+    measure_latency,
     rate_from_stamps,
     set_stamp,
     summarize,
@@ -284,48 +284,32 @@ class Probe:
         return result
 
     def op_latency(self, seconds: float, rate_hz: float = 100.0, min_samples: int = 0) -> dict:
-        """node_campaign's latency method: alternate a move 1 cm from the arm and a HOLD, each
-        published once after the previous one's effect was seen; the velocity command produced
-        by one is the first published after it (DDS source timestamp) that matches it. Runs
-        for ``seconds``, longer (up to 4 times) until ``min_samples`` were taken."""
+        """node_campaign's latency method (``node_campaign.measure_latency``): a move 1 cm from
+        the arm and a HOLD in turn, each the first matching velocity command published after
+        it (DDS source timestamp); ``min_samples``: run longer (up to 4 times ``seconds``)
+        until that many were sent."""
         self._wait_matched()
-        e2e, in_node = [], []
-        missed = count = 0
         period = 1.0 / rate_hz
-        side = 1.0
+        side = [1.0]
+        rng = np.random.default_rng(0)
+
+        def send(move: bool) -> int:
+            msg = self.TaskCommand()
+            if move:
+                side[0] = -side[0]
+                target = self._handle_position() + np.array([0.0, 0.01 * side[0], 0.0])
+                valid_command(msg, 0, target)
+            else:
+                hold_command(msg, 0)
+            t_pub = time.time_ns()
+            self.pub.publish(set_stamp(msg, t_pub))
+            return t_pub
+
         self.pub.publish(hold_command(self.TaskCommand(), time.time_ns()))
         time.sleep(0.05)
-        t_start = time.monotonic()
-        rng = np.random.default_rng(0)
-        while (time.monotonic() < t_start + seconds
-               or (count < min_samples and time.monotonic() < t_start + 4 * seconds)):
-            for move in (True, False):
-                with self.lock:
-                    start = len(self.velocity_records)
-                msg = self.TaskCommand()
-                if move:
-                    side = -side
-                    target = self._handle_position() + np.array([0.0, 0.01 * side, 0.0])
-                    valid_command(msg, 0, target)
-                else:
-                    hold_command(msg, 0)
-                t_pub = time.time_ns()
-                self.pub.publish(set_stamp(msg, t_pub))
-                found = None
-                deadline = time.monotonic() + 0.5
-                while found is None and time.monotonic() < deadline:
-                    with self.lock:
-                        i = first_matching(self.velocity_records, t_pub, move, start)
-                        found = None if i is None else self.velocity_records[i]
-                    if found is None:
-                        time.sleep(0.0002)
-                count += 1
-                if found is None:
-                    missed += 1
-                else:
-                    e2e.append((found.received_ns - t_pub) * 1e-6)
-                    in_node.append((found.source_ns - t_pub) * 1e-6)
-                time.sleep(float(rng.uniform(0.0, 2.0 * period)))
+        e2e, in_node, count, missed = measure_latency(
+            send, self.velocity_records, self.lock, seconds,
+            lambda: float(rng.uniform(0.0, 2.0 * period)), min_samples)
         return {"count": count, "missed": missed, "e2e_ms": summarize(e2e),
                 "in_node_ms": summarize(in_node)}
 
