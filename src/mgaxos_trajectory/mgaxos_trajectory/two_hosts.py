@@ -310,8 +310,10 @@ class Probe:
         e2e, in_node, count, missed = measure_latency(
             send, self.velocity_records, self.lock, seconds,
             lambda: float(rng.uniform(0.0, 2.0 * period)), min_samples)
+        # received - published of the velocity command: its transport from the tpik to here
+        transport = [a - b for a, b in zip(e2e, in_node, strict=True)]
         return {"count": count, "missed": missed, "e2e_ms": summarize(e2e),
-                "in_node_ms": summarize(in_node)}
+                "in_node_ms": summarize(in_node), "transport_ms": summarize(transport)}
 
     def op_set_rate(self, rate_hz: float, timeout: float = 10.0) -> dict:
         from rclpy.parameter import Parameter

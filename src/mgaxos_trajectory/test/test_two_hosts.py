@@ -627,11 +627,12 @@ def test_5_latency_and_rate_cross_host_and_loopback(rig):
         assert f["rate_1khz"]["n"] > 100, (label, f["rate_1khz"])
     FIGURES["latency_rate"] = figures
     print("[5] command-in -> velocity-out [ms] (in node: the tpik's publish; e2e: received "
-          "back on the commanding host), TPIK rate at rate_hz 1000:")
+          "back on the commanding host; transport: e2e - in node), TPIK rate at rate_hz 1000:")
     for label, f in figures.items():
         r = f["rate_1khz"]
-        print(f"    {label:10s} 100 Hz e2e {fmt(f['latency_100hz']['e2e_ms'])}; in node "
-              f"{fmt(f['latency_100hz']['in_node_ms'])}")
+        lat = f["latency_100hz"]
+        print(f"    {label:10s} 100 Hz e2e {fmt(lat['e2e_ms'])}; in node {fmt(lat['in_node_ms'])}"
+              f"; velocity transport {fmt(lat['transport_ms'])}")
         print(f"    {'':10s} rate_hz 1000: reached {r['rate_hz']:.0f} Hz, period "
               f"{fmt(r['period_ms'])} ms ({r['received_in_window']} of {r['n']} statuses "
               "received while it lasted)")
