@@ -18,8 +18,8 @@ it as the one-host reference. This test process itself starts no DDS.
 3. the control host dies (SIGKILL of its nodes) and comes back: the command side reports it and
    recovers without a restart;
 4. clock skew: command stamps 5 s ahead / behind (simulated at the publisher) are refused with
-   a status message naming the clock skew; 0.6 s is tracked with that message; a clock stepped
-   back is named and recovers;
+   a status message naming the clock skew; 0.6 s behind and 0.9 s ahead are tracked with that
+   message; a clock stepped back by 0.9 s is named and recovers by itself;
 5. latency (command-in -> velocity-out) at 100 Hz and the rate reached at rate_hz 1000, across
    the link and on loopback, in the same run.
 
