@@ -54,32 +54,38 @@ def _short_config(tmp: Path, durations: dict[str, float], keep_variants: bool = 
 
 @pytest.fixture(scope="module")
 def written(tmp_path_factory):
-    """The CLI run on shortened A (2 s) and B (1.5 s, with its variants), all outputs."""
+    """The CLI run into one folder on shortened A (2 s, without figures: drawing them is most
+    of the cost and the same code as B's) and B (1.5 s, with its variants, every output)."""
     tmp = tmp_path_factory.mktemp("sim")
     config = _short_config(tmp, {"A": 2.0, "B": 1.5})
     out = tmp / "results"
-    code = main(["--scenario", "all", "--out", str(out), "--config-dir", str(config), "--quiet"])
-    assert code == 0
+    common = ["--out", str(out), "--config-dir", str(config), "--quiet"]
+    assert main(["--scenario", "A", "--no-plots", *common]) == 0
+    assert main(["--scenario", "B", *common]) == 0
     return out
 
 
 @pytest.mark.parametrize("name", ["A", "B"])
 def test_folder_contents(written, name):
     folder = written / name
-    for f in ("log.csv", "columns.txt", "summary.json", *PLOTS):
+    for f in ("log.csv", "columns.txt", "summary.json"):
         assert (folder / f).is_file() and (folder / f).stat().st_size > 0, f
-    for f in PLOTS:
+    if name == "A":  # --no-plots
+        assert not list(folder.glob("*.png"))
+    for f in PLOTS if name == "B" else ():
+        assert (folder / f).is_file() and (folder / f).stat().st_size > 0, f
         assert (folder / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (folder / "bag" / "metadata.yaml").is_file()
     assert ((folder / "variants.png").is_file()) == (name == "B")
     assert ((folder / "paper_comparison.png").is_file()) == (name == "B")
 
 
-@pytest.mark.parametrize("name", ["A", "B"])
-def test_pngs_decode_at_the_readme_width(written, name):
+def test_pngs_decode_at_the_readme_width(written):
     import matplotlib.image as mpimg
 
-    for png in sorted((written / name).glob("*.png")):
+    pngs = sorted((written / "B").glob("*.png"))
+    assert len(pngs) == len(PLOTS) + 2
+    for png in pngs:
         img = mpimg.imread(png)
         assert img.ndim == 3 and img.shape[2] in (3, 4), png.name
         assert img.shape[1] == round(plots.WIDTH_IN * plots.DPI) == 880, png.name
@@ -104,7 +110,7 @@ def test_index_html_shows_every_figure_and_the_tables(written):
     parser = Images()
     parser.feed(page)
     pngs = sorted(str(p.relative_to(written)) for p in written.glob("*/*.png"))
-    assert sorted(parser.srcs) == pngs and len(pngs) == 2 * len(PLOTS) + 2
+    assert sorted(parser.srcs) == pngs and len(pngs) == len(PLOTS) + 2  # B's
     for name in ("A", "B"):
         assert f"Scenario {name}</h2>" in page
     # B's comparison with the paper, its readings, every summary field explained

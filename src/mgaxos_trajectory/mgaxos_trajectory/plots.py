@@ -100,14 +100,29 @@ def _plt():
 
 
 def _new(nrows: int, ncols: int, height: float, **kw):
-    """A constrained-layout figure WIDTH_IN wide and its axes array (always 2-D)."""
+    """A figure WIDTH_IN wide and its axes array (always 2-D); :func:`_fixed_layout` places
+    the axes once the legends exist (cheaper than a layout engine, which redoes it at every
+    draw)."""
     plt = _plt()
     with plt.rc_context(_RC):
-        fig, axes = plt.subplots(
-            nrows, ncols, figsize=(WIDTH_IN, height), layout="constrained", squeeze=False,
-            **kw,
-        )
+        fig, axes = plt.subplots(nrows, ncols, figsize=(WIDTH_IN, height), squeeze=False,
+                                 **kw)
     return fig, axes
+
+
+def _fixed_layout(fig, *, top_in: float = 0.5, bottom_in: float = 0.55, left_in: float = 0.9,
+                  right_in: float | None = None, hspace: float = 0.14,
+                  wspace: float = 0.3) -> None:
+    """Margins in inches; the right one (default) is as wide as the widest legend placed
+    outside the axes, plus a pad."""
+    w, h = fig.get_size_inches()
+    if right_in is None:
+        renderer = fig.canvas.get_renderer()
+        widths = [leg.get_window_extent(renderer).width / fig.dpi
+                  for ax in fig.axes if (leg := ax.get_legend()) is not None]
+        right_in = max(widths, default=0.0) + 0.25
+    fig.subplots_adjust(left=left_in / w, right=1.0 - right_in / w, bottom=bottom_in / h,
+                        top=1.0 - top_in / h, hspace=hspace, wspace=wspace)
 
 
 def _style(ax, ylabel: str | None = None, xlabel: str | None = None) -> None:
@@ -201,6 +216,7 @@ def figure_handle_position(log: RunLog, summary: dict | None = None):
     _style(ax, "handle position [m]", "time [s]")
     _legend_right(ax)
     ax.set_title(f"Scenario {log.scenario.name}: handle position (base frame 0)")
+    _fixed_layout(fig, top_in=0.35)
     return fig
 
 
@@ -242,6 +258,7 @@ def figure_task_errors(log: RunLog, summary: dict | None = None):
     axes[-1].set_xlabel("time [s]", fontsize=_FONT["label"])
     _title(fig, f"Scenario {log.scenario.name}: task errors (command - actual; "
                 f"axes at least ±{MIN_SPAN_MM:g} mm / ±{MIN_SPAN_DEG:g} deg)")
+    _fixed_layout(fig)
     return fig
 
 
@@ -274,6 +291,7 @@ def figure_manipulability(log: RunLog, summary: dict | None = None):
     _title(fig, f"Scenario {log.scenario.name}: manipulability indices "
                 f"({log.scenario.solver.manipulability_source} Jacobians; m2 in m^3, "
                 "m1, m3, m4 dimensionless)")
+    _fixed_layout(fig)
     return fig
 
 
@@ -334,6 +352,7 @@ def figure_rotation_sew(log: RunLog, summary: dict | None = None):
         _legend_right(ax)
     _title(fig, f"Scenario {log.scenario.name}: handle rotation, SEW and scapula angles "
                 f"(deviations: axes at least ±{MIN_SPAN_DEG:g} deg)")
+    _fixed_layout(fig)
     return fig
 
 
@@ -386,9 +405,13 @@ def figure_joint_angles(log: RunLog, summary: dict | None = None):
     for i, t in _bound_times(summary):
         key = f"m{i + 1} at its bound ({t:.2f} s)"
         handles[key] = axes[0, 0].plot([], [], color="purple", ls=":", lw=1.2)[0]
-    axes[0, 1].legend(list(handles.values()), list(handles), loc="lower right",
-                      bbox_to_anchor=(1.0, 1.22), ncol=2, fontsize=_FONT["legend"])
     _title(fig, f"Scenario {log.scenario.name}: joint angles and their limits")
+    h = fig.get_size_inches()[1]
+    leg = fig.legend(list(handles.values()), list(handles), loc="upper right",
+                     bbox_to_anchor=(1.0 - 0.15 / WIDTH_IN, 1.0 - 0.42 / h), ncol=2,
+                     fontsize=_FONT["legend"])
+    leg_h = leg.get_window_extent(fig.canvas.get_renderer()).height / fig.dpi
+    _fixed_layout(fig, top_in=0.42 + leg_h + 0.35, right_in=0.2, hspace=0.32, wspace=0.25)
     return fig
 
 
@@ -524,6 +547,7 @@ def figure_variants(main: RunLog, variants: list[tuple[str, RunLog]]):
     _legend_right(axes[0], title="reading")
     _title(fig, f"Scenario {main.scenario.name}: m_i under other readings (dashed red: "
                 "bound, shaded: transition region)")
+    _fixed_layout(fig)
     return fig
 
 
@@ -570,6 +594,7 @@ def figure_paper_comparison(main: RunLog, compared: list[tuple[str, RunLog]], pa
         _legend_right(ax, handles=[h for h, _ in handles], labels=[lab for _, lab in handles])
     _title(fig, f"Scenario {main.scenario.name}: readings beside the paper (dashed red: "
                 "bound; shaded: transition region)")
+    _fixed_layout(fig)
     return fig
 
 
