@@ -235,7 +235,8 @@ def test_stick_figure_one_scale_readable_labels(which, figures):
 
 def test_paper_comparison_figure(run_b):
     sc, log, _ = run_b
-    compared = [(n, run_scenario(sc.variant(n))) for n in sc.paper["compare"]]
+    # the compared runs cut to 2 s: the figure's structure does not depend on their length
+    compared = [(n, run_scenario(sc.variant(n), steps=200)) for n in sc.paper["compare"]]
     fig = _drawn(plots.figure_paper_comparison(log, compared, sc.paper))
     try:
         m2, m3, rot, ydev = _data_axes(fig)
