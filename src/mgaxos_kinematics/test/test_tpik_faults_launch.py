@@ -342,8 +342,8 @@ class TestTpikHostileCommands(unittest.TestCase):
         self.assertGreater(len(sts), 10, "no status during the stream")
         self.assertEqual([s[2] for s in sts if s[2] != TpikStatus.STATE_TRACKING], [],
                          "the last valid command was not kept in force")
-        # every hostile command received is counted, no valid one (some may be dropped by the
-        # node's depth-10 subscription queue when this machine is loaded)
+        # every hostile command received is counted, no valid one (some may be lost from the
+        # node's command queue, 100 deep, when this machine keeps it off the CPU)
         self.assertLessEqual(counted, n_hostile)
         self.assertGreater(counted, 0.5 * n_hostile)
         self.assertLess(max(errs), 0.002, "the arm left the valid target")

@@ -1390,10 +1390,10 @@ class _Campaign:
         achieved = (n_hostile + valid) / (t1 - t0)
         dropped = n_hostile - counted
         fig = (f"{achieved:.0f} msg/s for {t1 - t0:.1f} s; rejected_commands +{counted} "
-               f"({dropped} not seen: dropped by the depth-10 subscription queue under the "
-               f"flood); status rate {_fmt(r['rate_hz'], ' Hz', 1)}; {len(keys)} rejection "
-               f"fields, {len(logs)} log lines (bound {bound}); handle error max "
-               f"{_fmt(max(errs) * 1e3 if errs else None, ' mm', 3)}")
+               f"({dropped} not seen: lost from the node's command queue while it was off the "
+               f"CPU, or still in flight); status rate {_fmt(r['rate_hz'], ' Hz', 1)}; "
+               f"{len(keys)} rejection fields, {len(logs)} log lines (bound {bound}); "
+               f"handle error max {_fmt(max(errs) * 1e3 if errs else None, ' mm', 3)}")
         self.case(label, "malformed TaskCommands (" + ", ".join(HOSTILE_CATEGORIES)
                   + f") at ~1 kHz with a valid one every 20 ms; {valid} valid",
                   n_hostile, v, fig, by_category=dict(sent), rejection_fields=dict(keys),
