@@ -1,5 +1,6 @@
 """The DDS environments of mgaxos_kinematics.dds: loopback default, two-machine profiles."""
 
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -82,3 +83,20 @@ def test_cli_prints_the_environment(tmp_path, capsys):
     assert f"export CYCLONEDDS_URI=file://{tmp_path.resolve()}/cyclonedds-mgx-cmd.xml" in lines
     assert dds.main(["--interface", "mgx-cmd", "--peers", "", "--out", str(tmp_path)]) == 2
     assert "dds_peers" in capsys.readouterr().err
+
+
+def test_use_loopback_dds_adds_the_test_domain_offset(monkeypatch):
+    from mgaxos_kinematics.dds import DOMAIN_OFFSET_VARIABLE, use_loopback_dds
+
+    config = Path(__file__).resolve().parents[1] / "config"
+    for key in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                "RMW_IMPLEMENTATION", DOMAIN_OFFSET_VARIABLE):
+        monkeypatch.delenv(key, raising=False)
+    assert use_loopback_dds(config, 80)["ROS_DOMAIN_ID"] == "80"
+    monkeypatch.setenv(DOMAIN_OFFSET_VARIABLE, "-60")
+    assert use_loopback_dds(config, 80)["ROS_DOMAIN_ID"] == "20"
+    assert os.environ["ROS_DOMAIN_ID"] == "20"
+    for bad in ("x", "-81", "30"):  # not a number; below 0; above 101
+        monkeypatch.setenv(DOMAIN_OFFSET_VARIABLE, bad)
+        with pytest.raises(ValueError, match=DOMAIN_OFFSET_VARIABLE):
+            use_loopback_dds(config, 80)

@@ -70,13 +70,33 @@ def _cyclone_environment(profile: Path, discovery_range: str, domain_id,
     return env
 
 
+#: Environment variable added to every test's ROS domain id (default 0): a second copy of the
+#: suite (a by-hand run beside ``colcon test`` or a CI run) with e.g. ``-60`` cannot talk to
+#: the first one's nodes, which use the same ids.
+DOMAIN_OFFSET_VARIABLE = "MGAXOS_TEST_DOMAIN_OFFSET"
+
+
 def use_loopback_dds(config_dir, domain_id: int) -> dict[str, str]:
-    """Put this process (and the ROS 2 processes it starts) on loopback DDS in ``domain_id``.
+    """Put this process (and the ROS 2 processes it starts) on loopback DDS in ``domain_id``
+    (plus ``$MGAXOS_TEST_DOMAIN_OFFSET``, if set).
 
     Updates os.environ with :func:`loopback_dds_environment` and drops variables that would
     widen discovery again (ROS_LOCALHOST_ONLY is deprecated in Jazzy; ROS_STATIC_PEERS adds
     peers). Returns the environment, for launch files' SetEnvironmentVariable actions.
+
+    Raises:
+        ValueError: if the offset is not an integer or moves the id out of 0..101 (the ids
+            whose DDS ports are safe on Linux).
     """
+    raw = os.environ.get(DOMAIN_OFFSET_VARIABLE, "0").strip() or "0"
+    try:
+        offset = int(raw)
+    except ValueError:
+        raise ValueError(f"{DOMAIN_OFFSET_VARIABLE}={raw!r} is not an integer") from None
+    domain_id = int(domain_id) + offset
+    if not 0 <= domain_id <= 101:
+        raise ValueError(f"ROS domain id {domain_id} (with {DOMAIN_OFFSET_VARIABLE}={offset}) "
+                         f"is outside 0..101")
     env = loopback_dds_environment(config_dir, domain_id)
     os.environ.update(env)
     for key in DISCOVERY_OVERRIDES:
