@@ -129,6 +129,18 @@ def parameter_value(node: Node, name: str):
     return value
 
 
+def parameter_changes(params: list[Parameter], names) -> dict[str, Any]:
+    """The new values of those ``params`` (of a set-parameters callback) named in ``names``,
+    by name; arrays as lists, as :func:`parameter_value` gives them."""
+    changes = {}
+    for p in params:
+        if p.name in names:
+            v = p.value
+            changes[p.name] = (v if v is None or isinstance(v, (str, bytes, bool, int, float))
+                               else list(v))
+    return changes
+
+
 def integers_as_doubles(specs: list[ParamSpec]):
     """A pre-set-parameters callback that turns integers given for double parameters into
     doubles, so ``ros2 param set /tpik gain 5`` works like ``gain 5.0`` (YAML files still
@@ -296,13 +308,7 @@ class TpikNode(Node):
         return response
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changes = {}
-        for p in params:
-            if p.name in self._spec_names:
-                value = p.value
-                if value is not None and not isinstance(value, (str, bytes, bool, int, float)):
-                    value = list(value)
-                changes[p.name] = value
+        changes = parameter_changes(params, self._spec_names)
         if not changes:
             return SetParametersResult(successful=True)
         try:
@@ -335,4 +341,4 @@ if __name__ == "__main__":
     main()
 
 __all__ = ["JOINT_NAMES", "TpikNode", "declare_specs", "descriptor_for", "integers_as_doubles",
-           "main", "parameter_value", "velocity_message"]
+           "main", "parameter_changes", "parameter_value", "velocity_message"]

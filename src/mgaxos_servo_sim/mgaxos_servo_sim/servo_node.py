@@ -54,7 +54,7 @@ from mgaxos_kinematics.dh import HOME_POSE, JOINT_NAMES
 from mgaxos_kinematics.limits import JointLimits
 from mgaxos_kinematics.node_logic import LogThrottle, ParameterError, ParamSpec, merge_parameters
 from mgaxos_kinematics.ros_main import run_node
-from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles
+from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles, parameter_changes
 
 from .servo import ServoConfig, ServoSimulator
 
@@ -192,11 +192,7 @@ class ServoSimNode(Node):
         return response
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {}
-        for p in params:
-            if p.name in self._spec_names:
-                v = p.value
-                changes[p.name] = v if isinstance(v, (str, bool, int, float)) else list(v)
+        changes = parameter_changes(params, self._spec_names)
         if not changes:
             return SetParametersResult(successful=True)
         try:

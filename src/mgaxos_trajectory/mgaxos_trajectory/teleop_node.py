@@ -49,7 +49,7 @@ from mgaxos_kinematics.node_logic import (
     merge_parameters,
 )
 from mgaxos_kinematics.ros_main import run_node
-from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles
+from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles, parameter_changes
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
 
 from .teleop_logic import (
@@ -170,12 +170,7 @@ class TeleopNode(Node):
             self._publish(out.targets)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {}
-        for p in params:
-            if p.name in self._spec_names:
-                v = p.value
-                changes[p.name] = (v if v is None or isinstance(v, (str, bool, int, float))
-                                   else list(v))
+        changes = parameter_changes(params, self._spec_names)
         if not changes:
             return SetParametersResult(successful=True)
         try:

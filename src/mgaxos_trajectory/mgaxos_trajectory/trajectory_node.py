@@ -68,7 +68,7 @@ from mgaxos_kinematics.node_logic import (
 )
 from mgaxos_kinematics.ros_main import run_node
 from mgaxos_kinematics.tasks import InvalidTargets, TaskTargets
-from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles
+from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles, parameter_changes
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
 
 from . import goal_logic
@@ -332,12 +332,7 @@ class TrajectoryGeneratorNode(Node):
         self._pub.publish(msg)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {}
-        for p in params:
-            if p.name in self._spec_names:
-                v = p.value
-                changes[p.name] = (v if v is None or isinstance(v, (str, bool, int, float))
-                                   else list(v))
+        changes = parameter_changes(params, self._spec_names)
         if not changes:
             return SetParametersResult(successful=True)
         try:
