@@ -50,6 +50,9 @@ def test_readme_figures_are_the_ones_the_main_job_writes():
     scenarios = {p.stem[len("scenario_"):] for p in (ROOT / "config").glob("scenario_*.yaml")}
     for img in images:
         parts = img.split("/")
+        if parts[0] == "docs":  # a committed screenshot (the operator console), not a result
+            assert len(parts) == 2 and (ROOT / img).is_file(), img
+            continue
         assert len(parts) == 3 and parts[0] == "results", img
         assert parts[1] in scenarios and parts[2] in names, img
 
