@@ -294,9 +294,20 @@ class TestConsole(unittest.TestCase):
 
     def test_2_bars_follow_tpik_status(self):
         b = self.browser
+
+        def solved():  # a status of a hold has no manipulabilities (NaN, drawn as none): on a
+            # loaded host the TPIK node may hold for a moment (stale joint states); compare
+            # the page with the node once both show a solved cycle
+            st = self.status()
+            bars = b.evaluate("window.mgaxosConsole.bars")
+            ok = (all(math.isfinite(m) for m in st.manipulability)
+                  and all(x["value"] is not None for x in bars))
+            return (bars, st) if ok else None
         time.sleep(0.5)
-        bars = b.evaluate("window.mgaxosConsole.bars")
-        st = self.status()
+        seen = []
+        self.wait(lambda: seen.append(solved()) or seen[-1] is not None, 30.0,
+                  "a solved status on the node and the page")
+        bars, st = seen[-1]
         self.assertEqual([x["task"] for x in bars], list(st.task_names))
         for x, m, bound, tr in zip(bars, st.manipulability, st.manipulability_bound,
                                    st.transition_bound, strict=True):
