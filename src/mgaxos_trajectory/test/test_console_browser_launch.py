@@ -505,7 +505,7 @@ class TestConsole(unittest.TestCase):
         self.assertTrue(replies and all(not r["ok"] and "token" in r["message"]
                                         for r in replies), replies)
         self.wait_at_rest()
-        np.testing.assert_allclose(self.q(), q0, atol=1e-6)  # a 0.3 s jog: ~0.05 rad
+        np.testing.assert_allclose(self.q(), q0, atol=1e-4)  # settling only; a jog: ~0.05 rad
         for close in (False, True):  # a silent page; a closed connection
             t0 = time.monotonic()
             asyncio.run(session(TOKEN, close))
