@@ -323,6 +323,7 @@ class TestTpikHostileCommands(unittest.TestCase):
         with self.lock:
             sts = [s for s in self.statuses if t0 <= s[0] <= t1]
             joints = [q for m, q in self.joint_log if t0 <= m <= t1]
+            js_times = [m for m, _ in self.joint_log if t0 - 0.2 <= m <= t1]
             logs = [m for m, text in self.rosout
                     if t0 <= m <= t1 + 1.5 and "rejected task command" in text]
             rejected1 = self.statuses[-1][4]
@@ -340,8 +341,20 @@ class TestTpikHostileCommands(unittest.TestCase):
         # asserted (the node campaign reports them); what must hold is the behaviour below
         self.assertTrue(alive, "tpik stopped publishing its status")
         self.assertGreater(len(sts), 10, "no status during the stream")
-        self.assertEqual([s[2] for s in sts if s[2] != TpikStatus.STATE_TRACKING], [],
-                         "the last valid command was not kept in force")
+        # the valid command stays in force on every status: no stale-command, no-command or
+        # error hold. A stale-joint-state hold is the node's fault only if this test's fake
+        # servo kept publishing: it is tolerated only where the servo thread itself (starved
+        # on a loaded host) left a gap longer than the node's 0.1 s timeout
+        self.assertEqual([s[2] for s in sts if s[2] not in (
+            TpikStatus.STATE_TRACKING, TpikStatus.STATE_HOLD_STALE_JOINT_STATES)], [],
+            "the last valid command was not kept in force")
+        stale_js = [s for s in sts if s[2] == TpikStatus.STATE_HOLD_STALE_JOINT_STATES]
+        gap = max((js_times[i + 1] - js_times[i] for i in range(len(js_times) - 1)),
+                  default=math.inf)
+        print(f"[hostile] fake servo's longest publish gap {gap * 1e3:.0f} ms; "
+              f"{len(stale_js)} stale-joint-state holds")
+        if stale_js:
+            self.assertGreater(gap, 0.09, "the node let fresh joint states go stale")
         # every hostile command received is counted, no valid one (some may be lost from the
         # node's command queue, 100 deep, when this machine keeps it off the CPU)
         self.assertLessEqual(counted, n_hostile)
