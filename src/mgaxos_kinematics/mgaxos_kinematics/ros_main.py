@@ -36,9 +36,6 @@ def run_node(factory: Callable[[], Node], on_exit: Callable[[Node], None] | None
     Exceptions raised once shutdown was requested or the context is no longer ok are not
     failures; ``on_exit``'s own errors are ignored. A real error in a callback still ends the
     process with a traceback and exit code 1.
-
-    A node may offer ``make_executor()`` (returning an rclpy executor) to be spun by something
-    other than a SingleThreadedExecutor.
     """
     requested = threading.Event()
 
@@ -52,8 +49,7 @@ def run_node(factory: Callable[[], Node], on_exit: Callable[[Node], None] | None
     executor = None
     try:
         node = factory()
-        make = getattr(node, "make_executor", None)
-        executor = make() if callable(make) else SingleThreadedExecutor()
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not requested.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_POLL_PERIOD)
@@ -104,4 +100,3 @@ def take_pending(subscription, limit: int) -> list:
     except InvalidHandle:  # destroyed while shutting down
         pass
     return taken
-
