@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from mgaxos_trajectory.plots import SCENARIO_FIGURES, VARIANT_FIGURES
-from mgaxos_trajectory.report import (
+from mgaxos_trajectory.output.plots import SCENARIO_FIGURES, VARIANT_FIGURES
+from mgaxos_trajectory.output.report import (
     comparison_table,
     markdown_table,
     readings_table,
@@ -101,7 +101,7 @@ def test_summary_fields_in_the_docs_are_the_code_s():
 def test_scenario_b_tables_in_the_docs_are_a_run_s(tmp_path):
     """The comparison with the paper and the readings, as a fresh run of B writes them."""
     from mgaxos_trajectory.scenario import load_scenario
-    from mgaxos_trajectory.simulate import run_and_write
+    from mgaxos_trajectory.sim.simulate import run_and_write
 
     s = run_and_write(load_scenario("B", ROOT / "config"), tmp_path, plots=False, bag=False,
                       quiet=True)

@@ -17,11 +17,12 @@ import pytest
 import yaml
 
 from mgaxos_kinematics.dh import JOINT_NAMES
-from mgaxos_trajectory import outputs, plots
-from mgaxos_trajectory.outputs import CSV_COLUMNS, find_msg_dir
-from mgaxos_trajectory.plots import SCENARIO_FIGURES
-from mgaxos_trajectory.runner import SUMMARY_FIELDS
-from mgaxos_trajectory.simulate import find_config_dir, main, run_and_write
+from mgaxos_trajectory.output import files as outputs
+from mgaxos_trajectory.output import plots
+from mgaxos_trajectory.output.files import CSV_COLUMNS, find_msg_dir
+from mgaxos_trajectory.output.plots import SCENARIO_FIGURES
+from mgaxos_trajectory.sim.runner import SUMMARY_FIELDS
+from mgaxos_trajectory.sim.simulate import find_config_dir, main, run_and_write
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 SUMMARY_KEYS = {
@@ -313,7 +314,7 @@ def test_cli_unusable_out_is_one_line_and_no_results_line(tmp_path, capsys, case
 
 
 def test_cli_failed_write_never_says_where_the_results_are(tmp_path, capsys, monkeypatch):
-    from mgaxos_trajectory import simulate
+    from mgaxos_trajectory.sim import simulate
 
     config = _short_config(tmp_path, {"A": 0.3}, keep_variants=False)
 

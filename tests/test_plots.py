@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 import yaml
 
-from mgaxos_trajectory import plots
-from mgaxos_trajectory.runner import run_scenario, summarize
+from mgaxos_trajectory.output import plots
 from mgaxos_trajectory.scenario import load_scenario, parse_scenario
+from mgaxos_trajectory.sim.runner import run_scenario, summarize
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 BUILDERS = {

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from mgaxos_trajectory.runner import BOUND_TOLERANCE, run_scenario, summarize
 from mgaxos_trajectory.scenario import load_scenario, parse_scenario
+from mgaxos_trajectory.sim.runner import BOUND_TOLERANCE, run_scenario, summarize
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 

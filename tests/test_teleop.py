@@ -28,8 +28,9 @@ from mgaxos_kinematics.node_logic import (
 )
 from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_trajectory import _entry, rhythm
-from mgaxos_trajectory.runner import BOUND_TOLERANCE
 from mgaxos_trajectory.scenario import load_scenario
+from mgaxos_trajectory.sim.runner import BOUND_TOLERANCE
+from mgaxos_trajectory.sim.teleop_runner import run_teleop
 from mgaxos_trajectory.teleop_logic import (
     ACTIVE,
     FROZEN,
@@ -46,7 +47,6 @@ from mgaxos_trajectory.teleop_logic import (
     checked_command,
     teleop_param_specs,
 )
-from mgaxos_trajectory.teleop_sim import run_teleop
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"

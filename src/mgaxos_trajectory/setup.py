@@ -86,7 +86,7 @@ setup(
             'trajectory_generator_node = mgaxos_trajectory._entry:main',
             'teleop_node = mgaxos_trajectory._entry:teleop_main',
             'console_node = mgaxos_trajectory.console_node:main',
-            'mgaxos-sim = mgaxos_trajectory.simulate:main',
+            'mgaxos-sim = mgaxos_trajectory.sim.simulate:main',
             'mgaxos-campaign = mgaxos_trajectory.campaign:main',
         ],
     },

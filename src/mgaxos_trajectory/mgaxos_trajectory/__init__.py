@@ -23,8 +23,8 @@ from .primitives import (
     TrajectoryError,
 )
 from .rhythm import ScapulohumeralRhythm, through_poses, upper_arm_elevation
-from .runner import BOUND_TOLERANCE, RunLog, run_scenario, summarize
 from .scenario import Scenario, ScenarioError, StartState, load_scenario, parse_scenario
+from .sim.runner import BOUND_TOLERANCE, RunLog, run_scenario, summarize
 
 __all__ = [
     "BOUND_TOLERANCE",

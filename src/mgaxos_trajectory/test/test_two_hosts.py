@@ -399,8 +399,8 @@ def test_1_commands_cross_and_track_like_one_host(rig):
     x = task_errors(rig.ctl_probe, t0, t1)
     lo = task_errors(rig.lo_probe, t0, t1)
     assert len(x) > 20 and len(lo) > 20, (len(x), len(lo))  # ~500 each unless loaded
-    from mgaxos_trajectory.runner import run_scenario
     from mgaxos_trajectory.scenario import load_scenario
+    from mgaxos_trajectory.sim.runner import run_scenario
 
     sc = load_scenario("A", CONFIG)
     log = run_scenario(sc, steps=int(max(t for t, _ in x + lo) / sc.solver.dt) + 10)

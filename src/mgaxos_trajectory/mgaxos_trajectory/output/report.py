@@ -3,7 +3,7 @@
 For each ``DIR/<scenario>/summary.json`` (sorted by name): the key figures (from the summary,
 units stated), the comparison with the paper and the table of readings where the scenario has
 them, every figure with its caption, and links to the raw files. At the end, the meaning and
-unit of every ``summary.json`` field (:data:`mgaxos_trajectory.runner.SUMMARY_FIELDS`).
+unit of every ``summary.json`` field (:data:`mgaxos_trajectory.sim.runner.SUMMARY_FIELDS`).
 
 The table helpers (:func:`comparison_table`, :func:`text_table`, :func:`markdown_table`) are
 shared with ``mgaxos-sim``'s console output and the documentation.
@@ -16,8 +16,8 @@ import json
 import math
 from pathlib import Path
 
+from ..sim.runner import SUMMARY_FIELDS
 from .plots import SCENARIO_FIGURES, VARIANT_FIGURES
-from .runner import SUMMARY_FIELDS
 
 __all__ = [
     "comparison_table",

@@ -27,8 +27,8 @@ from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_kinematics.tpik import TpikSolver
 from mgaxos_servo_sim.servo import ServoSimulator
 
-from .primitives import Trajectory
-from .scenario import Scenario, StartState
+from ..primitives import Trajectory
+from ..scenario import Scenario, StartState
 
 __all__ = [
     "BOUND_TOLERANCE",
@@ -334,7 +334,8 @@ def _nanmin(x) -> float | None:
 
 #: Every field of ``summary.json``: name -> (unit, meaning). "4 values" are in TASK order
 #: (scapula, position, rotation, sew); null stands for "never", "no bound" or "not commanded".
-#: The last three are added by ``mgaxos-sim`` (:func:`mgaxos_trajectory.simulate.run_and_write`).
+#: The last three are added by ``mgaxos-sim``
+#: (:func:`mgaxos_trajectory.sim.simulate.run_and_write`).
 SUMMARY_FIELDS: dict[str, tuple[str, str]] = {
     "scenario": ("-", "scenario name"),
     "description": ("-", "scenario description (from the YAML file)"),

@@ -1,15 +1,15 @@
 """``mgaxos-sim``: run the paper's Section VII simulations without ROS and write the results.
 
-    python -m mgaxos_trajectory.simulate --scenario {A,B,all} --out DIR
+    python -m mgaxos_trajectory.sim.simulate --scenario {A,B,all} --out DIR
         [--config-dir DIR] [--no-bag] [--no-plots] [--no-variants] [--quiet]
 
-For each scenario it writes ``DIR/<scenario>/`` (see :mod:`mgaxos_trajectory.outputs` for the
-files), then ``DIR/index.html`` (:mod:`mgaxos_trajectory.report`), and prints where everything
-is. ``--scenario`` takes a name, ``all`` or the path of a scenario file (anything with a path
-separator or ending in .yaml/.yml is a path). Exit status: 0 on success; 2 for a bad scenario
-or command line, including an ``--out`` that is a file, cannot be created or is not writable
-(checked before anything runs); 1 if an output could not be written (then it says which, and
-not where the results are).
+For each scenario it writes ``DIR/<scenario>/`` (see :mod:`mgaxos_trajectory.output.files` for
+the files), then ``DIR/index.html`` (:mod:`mgaxos_trajectory.output.report`), and prints where
+everything is. ``--scenario`` takes a name, ``all`` or the path of a scenario file (anything
+with a path separator or ending in .yaml/.yml is a path). Exit status: 0 on success; 2 for a
+bad scenario or command line, including an ``--out`` that is a file, cannot be created or is
+not writable (checked before anything runs); 1 if an output could not be written (then it
+says which, and not where the results are).
 
 The scenario files are looked up in, first match wins: ``--config-dir``; the environment
 variable ``MGAXOS_CONFIG_DIR``; the repository's ``config/`` when running from a source
@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from .outputs import (
+from ..output.files import (
     BagError,
     plot_all,
     plot_paper_comparison,
@@ -34,9 +34,9 @@ from .outputs import (
     write_csv,
     write_summary,
 )
-from .report import comparison_table, text_table, write_index
+from ..output.report import comparison_table, text_table, write_index
+from ..scenario import ScenarioError, available_scenarios, load_scenario
 from .runner import BOUND_TOLERANCE, run_scenario, summarize
-from .scenario import ScenarioError, available_scenarios, load_scenario
 
 __all__ = [
     "OutputDirError",

@@ -5,9 +5,11 @@ Layout of one scenario folder ``DIR/<scenario>/``:
 =========================  ===================================================================
 ``log.csv``                one row per control step, columns in :data:`CSV_COLUMNS`
 ``columns.txt``            the column list with units and meanings
-``summary.json``           :func:`mgaxos_trajectory.runner.summarize`; every field, with its
-                           unit and meaning, in :data:`mgaxos_trajectory.runner.SUMMARY_FIELDS`
-``*.png``                  the figures of :data:`mgaxos_trajectory.plots.SCENARIO_FIGURES`
+``summary.json``           :func:`mgaxos_trajectory.sim.runner.summarize`; every field, with
+                           its unit and meaning, in
+                           :data:`mgaxos_trajectory.sim.runner.SUMMARY_FIELDS`
+``*.png``                  the figures of
+                           :data:`mgaxos_trajectory.output.plots.SCENARIO_FIGURES`
                            (paper Figs. 9-13, task errors, joint angles, stick figure)
 ``bag/``                   rosbag2 (MCAP storage, Jazzy types): ``/joint_states``,
                            ``/mgaxos/task_command``, ``/mgaxos/tpik_status``
@@ -15,8 +17,8 @@ Layout of one scenario folder ``DIR/<scenario>/``:
 ``paper_comparison.png``   only for scenarios with a ``paper`` section: readings vs the paper
 =========================  ===================================================================
 
-and ``DIR/index.html`` (:mod:`mgaxos_trajectory.report`): every scenario of ``DIR`` on one
-page, summary tables and figures.
+and ``DIR/index.html`` (:mod:`mgaxos_trajectory.output.report`): every scenario of ``DIR`` on
+one page, summary tables and figures.
 
 Units: s, m, rad in files (plots label degrees and millimetres where used); base frame 0 (z0
 up, -y0 forward, right arm at x < 0).
@@ -38,8 +40,8 @@ from mgaxos_kinematics import so3
 from mgaxos_kinematics.dh import JOINT_NAMES
 from mgaxos_kinematics.tasks import TASK_NAMES
 
+from ..sim.runner import MANIPULABILITY_UNITS, RunLog
 from .plots import plot_all, plot_paper_comparison, plot_variants
-from .runner import MANIPULABILITY_UNITS, RunLog
 
 __all__ = [
     "BAG_TOPICS",

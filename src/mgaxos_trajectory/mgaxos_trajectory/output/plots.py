@@ -23,7 +23,7 @@ import numpy as np
 from mgaxos_kinematics.dh import JOINT_NAMES
 from mgaxos_kinematics.tasks import TASK_NAMES
 
-from .runner import MANIPULABILITY_UNITS, RunLog, first_contact_index
+from ..sim.runner import MANIPULABILITY_UNITS, RunLog, first_contact_index
 
 __all__ = [
     "DPI",

@@ -1,6 +1,7 @@
 """In-process teleoperation runner: teleop logic -> TaskCommand -> TPIK -> servo, no ROS.
 
-The counterpart of :func:`mgaxos_trajectory.runner.run_scenario` for the hand-controller input
+The counterpart of :func:`mgaxos_trajectory.sim.runner.run_scenario` for the hand-controller
+input
 (:mod:`mgaxos_trajectory.teleop_logic`): the same solver and simulated servo, closed on the
 servo's measured state, with the teleop logic in place of the trajectory generator and a
 script of inputs in place of the operator. Units: s, m, rad; base frame 0.
@@ -20,8 +21,8 @@ from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_kinematics.tpik import TpikSolver
 from mgaxos_servo_sim.servo import ServoSimulator
 
-from .scenario import Scenario
-from .teleop_logic import (
+from ..scenario import Scenario
+from ..teleop_logic import (
     TeleopConfig,
     TeleopLogic,
     blank_command,
