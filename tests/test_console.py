@@ -21,8 +21,8 @@ import pytest
 from mgaxos_kinematics.dh import READY_POSE, LinkLengths
 from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.node_logic import ParameterError
-from mgaxos_trajectory import console_logic as cl
-from mgaxos_trajectory.console_logic import (
+from mgaxos_trajectory.console import logic as cl
+from mgaxos_trajectory.console.logic import (
     ConsoleConfig,
     ConsoleLogic,
     ConsoleRequestError,
@@ -298,7 +298,7 @@ aiohttp = pytest.importorskip("aiohttp", reason="aiohttp not installed (pip inst
 
 @pytest.fixture
 def server(tmp_path):
-    from mgaxos_trajectory.console_server import ConsoleServer, find_web_dir
+    from mgaxos_trajectory.console.server import ConsoleServer, find_web_dir
 
     web = find_web_dir()
     three = tmp_path / "three"

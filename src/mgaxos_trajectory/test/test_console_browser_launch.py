@@ -48,7 +48,7 @@ pytest.importorskip("launch_testing", reason="launch_testing not installed")
 pytest.importorskip("mgaxos_msgs.msg", reason="mgaxos_msgs not built")
 aiohttp = pytest.importorskip("aiohttp", reason="aiohttp not installed (apt python3-aiohttp)")
 
-from mgaxos_trajectory.browser import HeadlessChromium, find_chromium  # noqa: E402
+from mgaxos_trajectory.console.browser import HeadlessChromium, find_chromium  # noqa: E402
 
 if find_chromium() is None:
     pytest.skip("Chromium not installed (apt-get install chromium)", allow_module_level=True)
@@ -68,7 +68,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from mgaxos_kinematics.dh import LinkLengths  # noqa: E402
 from mgaxos_kinematics.model import ExoskeletonModel  # noqa: E402
 from mgaxos_msgs.msg import TpikStatus  # noqa: E402
-from mgaxos_trajectory.console_server import find_three_dir, find_web_dir  # noqa: E402
+from mgaxos_trajectory.console.server import find_three_dir, find_web_dir  # noqa: E402
 
 SHARE = Path(get_package_share_directory("mgaxos_trajectory"))
 LAUNCH = SHARE / "launch" / "console.launch.py"

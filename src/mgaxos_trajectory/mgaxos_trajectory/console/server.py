@@ -31,7 +31,7 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from .console_logic import (
+from .logic import (
     MAX_MESSAGE_BYTES,
     ConsoleRequestError,
     Request,
@@ -58,7 +58,7 @@ def find_web_dir(explicit: str = "") -> Path:
         candidates.append(Path(get_package_share_directory("mgaxos_trajectory")) / "web")
     except Exception:  # no ROS, or the package is not installed there
         pass
-    candidates.append(Path(__file__).resolve().parents[1] / "web")
+    candidates.append(Path(__file__).resolve().parents[2] / "web")
     for c in candidates:
         if (c / "index.html").is_file():
             return c
@@ -70,7 +70,7 @@ def find_three_dir(web_dir: Path, explicit: str = "") -> Path | None:
     ``web_dir/node_modules/three``, this source tree's ``web/node_modules/three``."""
     candidates = [Path(explicit)] if explicit else []
     candidates += [web_dir / "node_modules" / "three",
-                   Path(__file__).resolve().parents[1] / "web" / "node_modules" / "three"]
+                   Path(__file__).resolve().parents[2] / "web" / "node_modules" / "three"]
     for c in candidates:
         if (c / "build" / "three.module.js").is_file():
             return c
