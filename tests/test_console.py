@@ -1,9 +1,9 @@
 """The operator console's plain logic and web server, without ROS (issue 10).
 
-console_logic: access (loopback, token, Host and Origin checks), page request validation,
-rate limits, the jog owner and watchdog, Stop, the command mux (teleop / trajectory
+mgaxos_trajectory.console: access (loopback, token, Host and Origin checks), page request
+validation, rate limits, the jog owner and watchdog, Stop, the command mux (teleop / trajectory
 generator, teleop re-anchored before it drives again), the JSON sent to the page (the link
-frames are the model's forward kinematics). console_server (needs aiohttp): the page and its
+frames are the model's forward kinematics). console.server (needs aiohttp): the page and its
 files, refused hosts, origins and paths, the websocket's hello, requests, replies and
 disconnects. The browser tests against a real launch are in
 src/mgaxos_trajectory/test/test_console_browser_launch.py.
@@ -21,14 +21,10 @@ import pytest
 from mgaxos_kinematics.dh import READY_POSE, LinkLengths
 from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.node_logic import ParameterError
-from mgaxos_trajectory.console import logic as cl
-from mgaxos_trajectory.console.logic import (
-    ConsoleConfig,
-    ConsoleLogic,
-    ConsoleRequestError,
-    RateLimiter,
-    parse_request,
-)
+from mgaxos_trajectory.console import access, protocol
+from mgaxos_trajectory.console.logic import ConsoleConfig, ConsoleLogic, RateLimiter
+from mgaxos_trajectory.console.protocol import ConsoleRequestError, parse_request
+from mgaxos_trajectory.console.settings import build_console_settings, console_url
 
 
 def _model():
@@ -49,17 +45,17 @@ def jog(**kw):
     ("lab-pc.local", False),
 ])
 def test_loopback_and_token_required(bind, loop):
-    assert cl.is_loopback(bind) is loop
-    assert cl.token_required(bind, None) is (not loop)
-    assert cl.token_required(bind, "a-given-token") is True
+    assert access.is_loopback(bind) is loop
+    assert access.token_required(bind, None) is (not loop)
+    assert access.token_required(bind, "a-given-token") is True
 
 
 def test_token_compare():
-    assert cl.token_ok(None, None) and cl.token_ok("", "anything")
-    assert cl.token_ok("s3cret-token", "s3cret-token")
+    assert access.token_ok(None, None) and access.token_ok("", "anything")
+    assert access.token_ok("s3cret-token", "s3cret-token")
     for bad in (None, "", "s3cret-tokeN", "s3cret-token ", 12345, ["s3cret-token"]):
-        assert not cl.token_ok("s3cret-token", bad)
-    a, b = cl.new_token(), cl.new_token()
+        assert not access.token_ok("s3cret-token", bad)
+    a, b = access.new_token(), access.new_token()
     assert a != b and len(a) >= 32
 
 
@@ -70,15 +66,15 @@ def test_token_compare():
     ("10.1.2.3:8080", "127.0.0.1", False), ("lab-pc:8080", "0.0.0.0", True),
 ])
 def test_host_allowed_refuses_dns_rebinding(host, bind, ok):
-    assert cl.host_allowed(host, bind) is ok
+    assert access.host_allowed(host, bind) is ok
 
 
 def test_origin_allowed():
-    assert cl.origin_allowed(None, "127.0.0.1:8080")  # a script, not a browser
-    assert cl.origin_allowed("http://127.0.0.1:8080", "127.0.0.1:8080")
-    assert not cl.origin_allowed("http://evil.example", "127.0.0.1:8080")
-    assert not cl.origin_allowed("http://127.0.0.1:9999", "127.0.0.1:8080")
-    assert not cl.origin_allowed("http://127.0.0.1:8080", None)
+    assert access.origin_allowed(None, "127.0.0.1:8080")  # a script, not a browser
+    assert access.origin_allowed("http://127.0.0.1:8080", "127.0.0.1:8080")
+    assert not access.origin_allowed("http://evil.example", "127.0.0.1:8080")
+    assert not access.origin_allowed("http://127.0.0.1:9999", "127.0.0.1:8080")
+    assert not access.origin_allowed("http://127.0.0.1:8080", None)
 
 
 # ============================================================================ requests
@@ -249,7 +245,7 @@ def test_config_refuses_bad_values():
 # ============================================================================ to the page
 def test_arm_json_is_the_model_fk_and_json_safe():
     model = _model()
-    out = cl.arm_json(model, READY_POSE)
+    out = protocol.arm_json(model, READY_POSE)
     json.dumps(out, allow_nan=False)
     fk = model.forward(READY_POSE)
     np.testing.assert_allclose(np.array(out["frames"]).reshape(9, 4, 4), fk.frames)
@@ -257,7 +253,7 @@ def test_arm_json_is_the_model_fk_and_json_safe():
     np.testing.assert_allclose(out["wrist"], fk.wrist)
     straight = np.zeros(8)
     straight[2] = -math.pi / 2
-    assert cl.json_safe([math.nan, np.float64(math.inf), np.int64(3), np.bool_(True)]) == [
+    assert protocol.json_safe([math.nan, np.float64(math.inf), np.int64(3), np.bool_(True)]) == [
         None, None, 3, True]
 
 
@@ -268,7 +264,7 @@ def test_status_json():
         transition_bound=[0.02, 0.02], reconstructing=[False, True], task_active=[True, True],
         task_error=[0.0, 1e-3], velocity_saturated=False, joint_limit_active=True,
         velocity_scale=1.0, solve_time=1e-4, rejected_commands=2)
-    out = cl.status_json(msg)
+    out = protocol.status_json(msg)
     json.dumps(out, allow_nan=False)
     assert out["state_name"] == "TRACKING" and out["manipulability"] == [1.0, None]
     assert out["reconstructing"] == [False, True] and out["joint_limit_active"] is True
@@ -276,20 +272,20 @@ def test_status_json():
 
 def test_settings():
     ok = {"allow_out_of_range": True}  # the default lengths are the paper's simulation set
-    s = cl.build_console_settings(ok)
+    s = build_console_settings(ok)
     assert s.bind == "127.0.0.1" and s.port == 8080 and s.token is None
-    s = cl.build_console_settings({**ok, "bind": "0.0.0.0"})
+    s = build_console_settings({**ok, "bind": "0.0.0.0"})
     assert s.token and len(s.token) >= 32  # a network: a random token
-    assert cl.build_console_settings({**ok, "token": "my-long-token"}).token == "my-long-token"
+    assert build_console_settings({**ok, "token": "my-long-token"}).token == "my-long-token"
     for bad, name in (({"token": "short"}, "token"), ({"port": 70000}, "port"),
                       ({"bind": " "}, "bind"), ({"jog_linear_speed": 2.0}, "jog_linear_speed"),
                       ({"link_lengths.forearm": 0.0}, "link_lengths.forearm")):
         with pytest.raises(ParameterError, match=name):
-            cl.build_console_settings({**ok, **bad})
+            build_console_settings({**ok, **bad})
     with pytest.raises(ParameterError, match="adjustment range"):
-        cl.build_console_settings({})
-    assert cl.console_url("0.0.0.0", 8080, "abc") == "http://127.0.0.1:8080/#token=abc"
-    assert cl.console_url("::1", 81) == "http://[::1]:81/"
+        build_console_settings({})
+    assert console_url("0.0.0.0", 8080, "abc") == "http://127.0.0.1:8080/#token=abc"
+    assert console_url("::1", 81) == "http://[::1]:81/"
 
 
 # ============================================================================ the server

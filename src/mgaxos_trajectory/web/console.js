@@ -1,6 +1,6 @@
 // MGAXOS operator console: the page. It draws what the server sends (link frames from the
 // project's own forward kinematics, the TPIK status) and sends requests over one websocket.
-// Every control action is validated again by the server (mgaxos_trajectory/console_logic.py)
+// Every control action is validated again by the server (mgaxos_trajectory/console/protocol.py)
 // and then by the nodes; a held jog is repeated every ~25 ms and stopped on release, on
 // losing focus and on a lost connection (the server's watchdog stops it too).
 import * as THREE from 'three';

@@ -7,13 +7,13 @@ server alone (tests/test_console.py). Routes:
 ``/``                    the page (``web/index.html``)
 ``/static/<file>``       the page's own files (``web/console.js``, ``web/console.css``)
 ``/vendor/three/<path>`` three.js from its npm package (``npm ci`` in ``web/``, never committed)
-``/ws``                  websocket: page requests in (JSON, :func:`console_logic.parse_request`),
+``/ws``                  websocket: page requests in (JSON, :func:`.protocol.parse_request`),
                          state, replies and the hello out
 =======================  ======================================================================
 
-Every HTTP request must carry an allowed ``Host`` (:func:`console_logic.host_allowed`: only
+Every HTTP request must carry an allowed ``Host`` (:func:`.access.host_allowed`: only
 loopback names while bound to loopback) and a websocket handshake an allowed ``Origin``
-(:func:`console_logic.origin_allowed`). Pages may not be framed (``X-Frame-Options: DENY``), so
+(:func:`.access.origin_allowed`). Pages may not be framed (``X-Frame-Options: DENY``), so
 another site cannot overlay the buttons. Each page gets the latest state only (a slow page
 skips states, it never queues them); replies are queued in order. Thread safety: ``send`` and
 ``broadcast`` may be called from any thread; the callbacks run in the server's thread.
@@ -31,14 +31,8 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from .logic import (
-    MAX_MESSAGE_BYTES,
-    ConsoleRequestError,
-    Request,
-    host_allowed,
-    origin_allowed,
-    parse_request,
-)
+from .access import host_allowed, origin_allowed
+from .protocol import MAX_MESSAGE_BYTES, ConsoleRequestError, Request, parse_request
 
 __all__ = ["ConsoleServer", "find_three_dir", "find_web_dir"]
 
