@@ -31,7 +31,7 @@ from mgaxos_trajectory import _entry, rhythm
 from mgaxos_trajectory.scenario import load_scenario
 from mgaxos_trajectory.sim.runner import BOUND_TOLERANCE
 from mgaxos_trajectory.sim.teleop_runner import run_teleop
-from mgaxos_trajectory.teleop_logic import (
+from mgaxos_trajectory.teleop.logic import (
     ACTIVE,
     FROZEN,
     HANDLE_FRAME_ID,

@@ -22,7 +22,7 @@ from mgaxos_kinematics.tpik import TpikSolver
 from mgaxos_servo_sim.servo import ServoSimulator
 
 from ..scenario import Scenario
-from ..teleop_logic import (
+from ..teleop.logic import (
     TeleopConfig,
     TeleopLogic,
     blank_command,

@@ -100,8 +100,8 @@ from mgaxos_kinematics.node_logic import (
 from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
 from mgaxos_kinematics.urdf import HANDLE_LINK
 
-from . import rhythm as rhythm_module
-from .goal_logic import targets_to_command
+from .. import rhythm as rhythm_module
+from ..goal_logic import targets_to_command
 
 __all__ = [
     "ACTIVE",

@@ -1,0 +1,1 @@
+"""Teleoperation, rclpy-free: hand-controller inputs -> task targets (node: ``teleop_node``)."""
