@@ -1,5 +1,5 @@
 # Parameters of the teleoperation node (node `teleop`, package mgaxos_trajectory): deployment
-# choices only. Every default lives in the code (mgaxos_trajectory/teleop_logic.py:
+# choices only. Every default lives in the code (mgaxos_trajectory/teleop/settings.py:
 # TeleopConfig, JoyMapping; link lengths from mgaxos_kinematics/dh.py); set a parameter here
 # only to deviate from it. The gamepad mapping is a separate file (config/joy_xbox.yaml).
 # List every parameter with its description and range:  ros2 param describe /teleop <name>.

@@ -2,7 +2,7 @@
 refusal of bad input on every topic, speed limits, frames, the gamepad mapping, the rhythm.
 
 The closed-loop tests run the teleop logic against the in-process runner (TPIK solver and
-simulated servo, mgaxos_trajectory.teleop_sim) from scenario A's start pose.
+simulated servo, mgaxos_trajectory.sim.teleop_runner) from scenario A's start pose.
 """
 
 from __future__ import annotations
@@ -31,20 +31,22 @@ from mgaxos_trajectory import _entry, rhythm
 from mgaxos_trajectory.scenario import load_scenario
 from mgaxos_trajectory.sim.runner import BOUND_TOLERANCE
 from mgaxos_trajectory.sim.teleop_runner import run_teleop
+from mgaxos_trajectory.teleop.inputs import InputRejected
 from mgaxos_trajectory.teleop.logic import (
     ACTIVE,
     FROZEN,
-    HANDLE_FRAME_ID,
-    JOY_CHANNELS,
     STALE_JOINT_STATES,
     WAITING,
-    InputRejected,
-    TeleopConfig,
     TeleopLogic,
     as_twist,
     blank_command,
-    build_teleop_settings,
     checked_command,
+)
+from mgaxos_trajectory.teleop.settings import (
+    HANDLE_FRAME_ID,
+    JOY_CHANNELS,
+    TeleopConfig,
+    build_teleop_settings,
     teleop_param_specs,
 )
 

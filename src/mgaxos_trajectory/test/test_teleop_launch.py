@@ -59,7 +59,7 @@ from mgaxos_kinematics.limits import JointLimits  # noqa: E402
 from mgaxos_kinematics.model import ExoskeletonModel  # noqa: E402
 from mgaxos_kinematics.node_logic import CommandRejected, command_to_targets  # noqa: E402
 from mgaxos_msgs.msg import TaskCommand, TpikStatus  # noqa: E402
-from mgaxos_trajectory.teleop.logic import TeleopConfig  # noqa: E402
+from mgaxos_trajectory.teleop.settings import TeleopConfig  # noqa: E402
 
 LAUNCH = Path(get_package_share_directory("mgaxos_trajectory")) / "launch" / "mgaxos.launch.py"
 LIMITS = JointLimits()

@@ -1,8 +1,7 @@
 """In-process teleoperation runner: teleop logic -> TaskCommand -> TPIK -> servo, no ROS.
 
 The counterpart of :func:`mgaxos_trajectory.sim.runner.run_scenario` for the hand-controller
-input
-(:mod:`mgaxos_trajectory.teleop_logic`): the same solver and simulated servo, closed on the
+input (:mod:`mgaxos_trajectory.teleop`): the same solver and simulated servo, closed on the
 servo's measured state, with the teleop logic in place of the trajectory generator and a
 script of inputs in place of the operator. Units: s, m, rad; base frame 0.
 """
@@ -22,13 +21,8 @@ from mgaxos_kinematics.tpik import TpikSolver
 from mgaxos_servo_sim.servo import ServoSimulator
 
 from ..scenario import Scenario
-from ..teleop.logic import (
-    TeleopConfig,
-    TeleopLogic,
-    blank_command,
-    checked_command,
-    status_from_result,
-)
+from ..teleop.logic import TeleopLogic, blank_command, checked_command, status_from_result
+from ..teleop.settings import TeleopConfig
 
 __all__ = ["TeleopRunLog", "run_teleop"]
 
@@ -75,7 +69,7 @@ def run_teleop(scenario: Scenario, config: TeleopConfig,
     solver's flags of step k-1 (as the node receives TpikStatus), then ``drive(k, t_k,
     logic)`` feeds it this step's inputs (``on_twist`` ...), then it ticks; its targets go
     through a TaskCommand-like message and the TPIK node's own
-    validation (:func:`~mgaxos_trajectory.teleop_logic.checked_command`) into the solver,
+    validation (:func:`~mgaxos_trajectory.teleop.logic.checked_command`) into the solver,
     whose joint velocities the servo executes for dt. Nothing published: no servo command
     (the servo's watchdog stops the arm).
     """
