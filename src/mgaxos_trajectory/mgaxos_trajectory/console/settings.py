@@ -92,11 +92,10 @@ def build_console_settings(values: Mapping[str, Any]) -> ConsoleSettings:
     Raises:
         ParameterError: naming the parameter at fault.
     """
-    import warnings
-
-    from mgaxos_kinematics.dh import LENGTH_RANGES, LinkLengthError, LinkLengths
-    from mgaxos_kinematics.model import ExoskeletonModel
     from mgaxos_kinematics.node_logic import ParameterError, merge_parameters
+
+    # the teleop node's reading of the same link_lengths.* parameters (one source)
+    from ..teleop.settings import model_from_parameters
 
     v = merge_parameters(console_param_specs(), {}, values)
     bind = v["bind"].strip()
@@ -114,15 +113,8 @@ def build_console_settings(values: Mapping[str, Any]) -> ConsoleSettings:
             jog_timeout=v["jog_timeout"], teleop_input_timeout=v["teleop_input_timeout"])
     except ValueError as exc:
         raise ParameterError(str(exc)) from None
-    lengths = LinkLengths(**{n: v[f"link_lengths.{n}"] for n in LENGTH_RANGES})
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            model = ExoskeletonModel(lengths, allow_out_of_range=v["allow_out_of_range"])
-        except LinkLengthError as exc:
-            raise ParameterError(f"link_lengths.*: {exc}") from None
-    return ConsoleSettings(v, config, model, bind, int(v["port"]), token,
-                           tuple(str(w.message) for w in caught))
+    model, warned = model_from_parameters(v)
+    return ConsoleSettings(v, config, model, bind, int(v["port"]), token, warned)
 
 
 def console_url(bind: str, port: int, token: str | None = None) -> str:

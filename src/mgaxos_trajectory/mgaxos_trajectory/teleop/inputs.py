@@ -13,8 +13,8 @@ Every produced target is within the TaskCommand validity envelope (scapula withi
 safe range, |p_d| <= MAX_TARGET_DISTANCE), and the node checks each outgoing message with the
 TPIK node's own validation (:func:`~.logic.checked_command`).
 
-Units: SI (m, rad, s); vectors and rotations in the base frame 0 (``mgaxos_base``) unless a
-name says otherwise. Times passed in are from one monotonic clock [s].
+Units and frames as in :mod:`mgaxos_trajectory.teleop` (SI; base frame 0 unless a name says
+otherwise; times from one monotonic clock [s]).
 """
 
 from __future__ import annotations

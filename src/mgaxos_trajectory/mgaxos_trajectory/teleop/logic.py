@@ -35,8 +35,8 @@ Measured on scenario A (``tests/test_teleop.py``, ``docs/teleop.md``): pushing i
 workspace boundary for 10 s and reversing, the handle starts back 1 control period later with
 anti-windup, hundreds of periods later without it.
 
-Units: SI (m, rad, s); vectors and rotations in the base frame 0 (``mgaxos_base``) unless a
-name says otherwise. Times passed in are from one monotonic clock [s].
+Units and frames as in :mod:`mgaxos_trajectory.teleop` (SI; base frame 0 unless a name says
+otherwise; times from one monotonic clock [s]).
 """
 
 from __future__ import annotations
