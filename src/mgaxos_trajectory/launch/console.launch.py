@@ -17,7 +17,7 @@ Starts, on this machine:
 * ``console``: the web page on ``http://<bind>:<port>/`` (the URL is printed).
 
 teleop's and the generator's task commands are remapped to ``/mgaxos/console/*_command``: the
-console forwards one of them to ``/mgaxos/task_command`` (console_logic.ConsoleLogic: the
+console forwards one of them to ``/mgaxos/task_command`` (console.logic.ConsoleLogic: the
 mux), so the two never fight over the arm. ``bind`` other than a loopback address opens the
 page to a network; every control action then needs the token (``token:=`` or a random one,
 printed at start-up).

@@ -2,7 +2,7 @@
 
 console.launch.py (scenario A: tpik, servo_sim, teleop, trajectory_generator, console) with a
 token, port 0 (any free port, written to a file); Debian's Chromium, headless, driven over the
-DevTools protocol (mgaxos_trajectory.browser). Checked, as behaviour (generous timeouts, no
+DevTools protocol (mgaxos_trajectory.console.browser). Checked, as behaviour (generous timeouts, no
 speed thresholds; the figures are printed, not asserted):
 
 1. the page loads with no console errors and draws the arm where the model's forward
