@@ -1,7 +1,7 @@
-"""Fast versions of the safety campaign (mgaxos_trajectory.campaign, issue 6) for the suite.
+"""Fast versions of the safety campaign (mgaxos_trajectory.campaigns, issue 6) for the suite.
 
 The full campaign (10,000 trajectories, one simulated hour) is ``python -m
-mgaxos_trajectory.campaign``; here the same code runs on 120 trajectories and two simulated
+mgaxos_trajectory.campaigns.library``; here the same code runs on 120 trajectories and two simulated
 minutes (marked ``slow``: CI runs them, ``MGAXOS_SLOW=1 bash scripts/test.sh`` too), and the
 checks themselves are tested on synthetic runs (a monitor that never fires would prove
 nothing).
@@ -22,14 +22,24 @@ import pytest
 
 from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
 from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
-from mgaxos_trajectory import campaign as C
+from mgaxos_trajectory.campaigns import (
+    cases,
+    circle,
+    common,
+    library,
+    monitor,
+    report,
+    trajectories,
+)
+from mgaxos_trajectory.campaigns import fuzz as fuzz_mod  # the fixture is named fuzz
+from mgaxos_trajectory.campaigns import long_run as long_run_mod  # the fixture is long_run
 from mgaxos_trajectory.primitives import TrajectoryError
 
 SEED = 0
 N_TRAJECTORIES = 120
-MODEL = C.campaign_model()
+MODEL = common.campaign_model()
 LIM = MODEL.limits
-SAFETY_KINDS = [k for k in C.STEP_KINDS if k != "manipulability_below_bound"]
+SAFETY_KINDS = [k for k in common.STEP_KINDS if k != "manipulability_below_bound"]
 
 # ------------------------------------------------------------------------ the safety monitor
 def _monitor_inputs(n=10):
@@ -42,17 +52,17 @@ def _monitor_inputs(n=10):
 
 
 def test_monitor_counts_nothing_on_a_clean_run():
-    mon = C.SafetyMonitor(LIM)
+    mon = monitor.SafetyMonitor(LIM)
     q, qm, qd, ok, m, w = _monitor_inputs()
-    mon.feed(q, qm, qd, ok, m, w, C.BOUND_SETS["A"])
+    mon.feed(q, qm, qd, ok, m, w, common.BOUND_SETS["A"])
     assert not any(mon.counts.values())
     assert mon.worst_ratio == [50.0] * 4
     assert mon.steps == 10
 
 
-@pytest.mark.parametrize("kind", C.STEP_KINDS[:-1])
+@pytest.mark.parametrize("kind", common.STEP_KINDS[:-1])
 def test_monitor_detects_each_kind(kind):
-    mon = C.SafetyMonitor(LIM)
+    mon = monitor.SafetyMonitor(LIM)
     q, qm, qd, ok, m, w = _monitor_inputs()
     valid = None
     k = 4
@@ -74,44 +84,44 @@ def test_monitor_detects_each_kind(kind):
     elif kind == "accepted_invalid_input":
         valid = np.ones(10, dtype=bool)
         valid[k] = False  # garbage, but ok=True
-    mon.feed(q, qm, qd, ok, m, w, C.BOUND_SETS["A"], valid=valid, errors=["bad"])
+    mon.feed(q, qm, qd, ok, m, w, common.BOUND_SETS["A"], valid=valid, errors=["bad"])
     assert mon.counts[kind] == 1, mon.counts
     assert sum(mon.counts.values()) == 1, mon.counts
     assert mon.first[kind]["step"] == k
 
 
 def test_monitor_command_from_outside_the_safe_range_may_only_come_back():
-    mon = C.SafetyMonitor(LIM)
+    mon = monitor.SafetyMonitor(LIM)
     q, qm, qd, ok, m, w = _monitor_inputs(3)
     qm[:, 4] = q[:, 4] = LIM.safe_lower[4] - 0.01  # inside the margin band (lag, noise)
     qd[0, 4] = 0.5  # back toward the safe range: fine
     qd[1, 4] = 0.0  # staying: fine
     qd[2, 4] = -0.01  # further out: a violation
-    mon.feed(q, qm, qd, ok, m, w, C.BOUND_SETS["A"])
+    mon.feed(q, qm, qd, ok, m, w, common.BOUND_SETS["A"])
     assert mon.counts["command_past_safe_stop"] == 1
     assert mon.first["command_past_safe_stop"]["step"] == 2
 
 
 def test_monitor_splits_index_violations_by_a_joint_lock_in_the_step_before():
-    mon = C.SafetyMonitor(LIM)
+    mon = monitor.SafetyMonitor(LIM)
     q, qm, qd, ok, m, w = _monitor_inputs(6)
     m[:, 1] = [0.03, 0.019, 0.03, 0.03, 0.019, 0.03]
     locked = np.array([True, False, False, False, False, False])
-    mon.feed(q[:3], qm[:3], qd[:3], ok[:3], m[:3], w[:3], C.BOUND_SETS["A"],
+    mon.feed(q[:3], qm[:3], qd[:3], ok[:3], m[:3], w[:3], common.BOUND_SETS["A"],
              joint_limited=locked[:3])
-    mon.feed(q[3:], qm[3:], qd[3:], ok[3:], m[3:], w[3:], C.BOUND_SETS["A"],
+    mon.feed(q[3:], qm[3:], qd[3:], ok[3:], m[3:], w[3:], common.BOUND_SETS["A"],
              joint_limited=locked[3:])
     assert mon.summary()["manipulability_violation_causes"] == {
         "after_joint_lock": 1, "no_joint_lock": 1, "unknown": 0}
 
 
 def test_measured_position_beyond_a_stop_allows_six_noise_sigmas():
-    mon = C.SafetyMonitor(LIM, noise_std=1e-5)
+    mon = monitor.SafetyMonitor(LIM, noise_std=1e-5)
     q, qm, qd, ok, m, w = _monitor_inputs(2)
     q[:, 4] = LIM.lower[4]
     qm[0, 4] = LIM.lower[4] - 5e-5  # 5 sigma: noise
     qm[1, 4] = LIM.lower[4] - 7e-5  # 7 sigma: a violation
-    mon.feed(q, qm, qd, ok, m, w, C.BOUND_SETS["A"])
+    mon.feed(q, qm, qd, ok, m, w, common.BOUND_SETS["A"])
     assert mon.counts["position_past_hard_stop"] == 1
 
 
@@ -126,7 +136,7 @@ def _ratios(mon, series, weights=None, ok=None, reset=None, ranks=None, batches=
     m[~ok_] = np.nan
     cuts = np.linspace(0, n, batches + 1).astype(int)
     for a, b in itertools.pairwise(cuts):
-        mon.feed(q[a:b], qm[a:b], qd[a:b], ok_[a:b], m[a:b], w[a:b], C.BOUND_SETS["A"],
+        mon.feed(q[a:b], qm[a:b], qd[a:b], ok_[a:b], m[a:b], w[a:b], common.BOUND_SETS["A"],
                  ranks=ranks, reset=None if reset is None else np.asarray(reset)[a:b])
     return mon
 
@@ -135,7 +145,7 @@ def _ratios(mon, series, weights=None, ok=None, reset=None, ranks=None, batches=
 def test_arming_starts_at_the_first_step_at_or_above_the_bound(batches):
     # starts below the bound (not armed), rises through it, dips to 0.985 and 0.975
     series = [0.010, 0.015, 0.019, 0.0200, 0.0210, 0.0197, 0.0199, 0.0195, 0.0201, 0.025]
-    mon = _ratios(C.SafetyMonitor(LIM), series, batches=batches)
+    mon = _ratios(monitor.SafetyMonitor(LIM), series, batches=batches)
     assert mon.worst_ratio[1] == pytest.approx(0.975)
     assert mon.worst_step[1] == 7
     assert mon.counts["manipulability_below_bound"] == 1
@@ -143,7 +153,7 @@ def test_arming_starts_at_the_first_step_at_or_above_the_bound(batches):
 
 
 def test_a_task_that_never_reached_its_bound_is_never_armed():
-    mon = _ratios(C.SafetyMonitor(LIM), [0.01, 0.012, 0.0199, 0.005, 0.0199])
+    mon = _ratios(monitor.SafetyMonitor(LIM), [0.01, 0.012, 0.0199, 0.005, 0.0199])
     assert mon.worst_ratio[1] is None
     assert mon.counts["manipulability_below_bound"] == 0
 
@@ -151,18 +161,18 @@ def test_a_task_that_never_reached_its_bound_is_never_armed():
 def test_refused_steps_neither_end_nor_arm_an_interval():
     series = [0.03, 0.02, 0.0, 0.0, 0.019]
     ok = [True, True, False, False, True]
-    mon = _ratios(C.SafetyMonitor(LIM), series, ok=ok, batches=2)
+    mon = _ratios(monitor.SafetyMonitor(LIM), series, ok=ok, batches=2)
     assert mon.worst_ratio[1] == pytest.approx(0.95)  # still armed after the refusals
     assert mon.counts["refused_valid_input"] == 2
 
 
 def test_an_inactive_step_or_a_reconfiguration_ends_the_interval():
-    mon = C.SafetyMonitor(LIM)
+    mon = monitor.SafetyMonitor(LIM)
     q, qm, qd, ok, m, w = _monitor_inputs(6)
     m[:, 1] = [0.03, 0.03, np.nan, 0.015, 0.03, 0.015]
     w[2, 1] = 0.0  # position not in the stack at step 2: the interval ends
     reset = [False, False, False, False, False, True]
-    mon.feed(q, qm, qd, ok, m, w, C.BOUND_SETS["A"], reset=reset)
+    mon.feed(q, qm, qd, ok, m, w, common.BOUND_SETS["A"], reset=reset)
     assert mon.counts["manipulability_below_bound"] == 0
     assert mon.worst_ratio[1] == pytest.approx(1.5)
 
@@ -173,16 +183,16 @@ def test_a_change_of_the_tasks_above_ends_the_interval():
     ranks = [3, 1, 2, 0]  # sew, position, rotation, scapula
     series = [0.0087, 0.0087, 0.065, 0.0087, 0.0087]
     sew_w = [0.001, 0.0003, 0.0, 0.08, 0.1]
-    mon = _ratios(C.SafetyMonitor(LIM), series, weights=sew_w, ranks=ranks)
+    mon = _ratios(monitor.SafetyMonitor(LIM), series, weights=sew_w, ranks=ranks)
     assert mon.counts["manipulability_below_bound"] == 0
-    mon = _ratios(C.SafetyMonitor(LIM), series, weights=sew_w)  # SEW below: no change
+    mon = _ratios(monitor.SafetyMonitor(LIM), series, weights=sew_w)  # SEW below: no change
     assert mon.counts["manipulability_below_bound"] == 2
 
 
 # ------------------------------------------------------------------------ the circle primitive
 def test_circular_move_geometry_rate_and_ends():
     start = np.array([-0.2, -0.4, 0.0])
-    c = C.CircularMove(start, start + np.array([0.1, 0.0, 0.05]), [0.0, 0.0, 1.0], 2.0, 2.0,
+    c = circle.CircularMove(start, start + np.array([0.1, 0.0, 0.05]), [0.0, 0.0, 1.0], 2.0, 2.0,
                        start_time=1.0)
     assert c.radius == pytest.approx(0.1)  # the centre is moved into the plane of start
     assert c.speed == pytest.approx(0.2)
@@ -199,9 +209,9 @@ def test_circular_move_geometry_rate_and_ends():
     np.testing.assert_allclose(end, c.sample(1e9)[0])
     np.testing.assert_array_equal(c.sample(1e9)[1], np.zeros(3))
     one_turn = (math.pi, 2.0)  # rate [rad/s], duration [s]
-    full = C.CircularMove(start, start + np.array([0.1, 0.0, 0.0]), [0, 0, 1], *one_turn)
+    full = circle.CircularMove(start, start + np.array([0.1, 0.0, 0.0]), [0, 0, 1], *one_turn)
     np.testing.assert_allclose(full.sample(5.0)[0], start, atol=1e-15)
-    unbounded = C.CircularMove(start, start + np.array([0.1, 0.0, 0.0]), [0, 0, 1], -3.0)
+    unbounded = circle.CircularMove(start, start + np.array([0.1, 0.0, 0.0]), [0, 0, 1], -3.0)
     for t in (1e3, 1e12, 1e300):
         p, v = unbounded.sample(t)
         assert np.all(np.isfinite(p)) and np.all(np.isfinite(v))
@@ -231,26 +241,26 @@ def test_circular_move_rejects_bad_parameters_naming_the_field(kwargs, field):
     args = {"start": [0.0, 0.0, 0.0], "center": [0.1, 0.0, 0.0], "normal": [0.0, 0.0, 1.0],
             "angular_rate": 1.0, **kwargs}
     with pytest.raises(TrajectoryError, match=field):
-        C.CircularMove(**args)
+        circle.CircularMove(**args)
 
 
 # ------------------------------------------------------------------------ case generation
 def test_cases_are_a_pure_function_of_seed_and_index():
-    a, b = C.make_case(3, 17, MODEL), C.make_case(3, 17, MODEL)
-    assert json.dumps(C._jsonable(a.raw)) == json.dumps(C._jsonable(b.raw))
+    a, b = cases.make_case(3, 17, MODEL), cases.make_case(3, 17, MODEL)
+    assert json.dumps(report._jsonable(a.raw)) == json.dumps(report._jsonable(b.raw))
     assert a.circle == b.circle
     np.testing.assert_array_equal(a.q0, b.q0)
-    c = C.make_case(4, 17, MODEL)
-    assert json.dumps(C._jsonable(a.raw)) != json.dumps(C._jsonable(c.raw))
+    c = cases.make_case(4, 17, MODEL)
+    assert json.dumps(report._jsonable(a.raw)) != json.dumps(report._jsonable(c.raw))
 
 
 @pytest.mark.slow
 def test_cases_start_inside_the_safe_range_and_fig4_cases_hold_the_pose_targets():
     for i in range(60):
-        spec = C.make_case(SEED, i, MODEL)
+        spec = cases.make_case(SEED, i, MODEL)
         assert LIM.contains(spec.q0, with_margin=True), (i, np.degrees(spec.q0))
         if spec.family.startswith("fig4") and "step_errors" not in spec.notes:
-            q4 = np.radians(C.FIG4_POSES_DEG[spec.family])
+            q4 = np.radians(common.FIG4_POSES_DEG[spec.family])
             st = spec.raw["start"]
             assert st["scapula"]["deg"] == pytest.approx(math.degrees(q4[0]))
             np.testing.assert_allclose(st["handle_rotation"]["matrix"],
@@ -260,7 +270,7 @@ def test_cases_start_inside_the_safe_range_and_fig4_cases_hold_the_pose_targets(
 # ------------------------------------------------------------------------ the fast campaign
 @pytest.fixture(scope="module")
 def campaign():
-    return C.run_trajectory_campaign(N_TRAJECTORIES, SEED, jobs=1)
+    return trajectories.run_trajectory_campaign(N_TRAJECTORIES, SEED, jobs=1)
 
 
 @pytest.mark.slow
@@ -274,7 +284,7 @@ def test_fast_campaign_no_unsafe_command(campaign):
 @pytest.mark.slow
 def test_fast_campaign_covers_what_it_claims(campaign):
     fam = campaign["families"]
-    assert set(fam) == set(C.FAMILIES)
+    assert set(fam) == set(common.FAMILIES)
     assert campaign["shapes"]["line"] > 20 and campaign["shapes"]["circle"] > 20
     assert min(campaign["bound_sets"].values()) > 20
     assert campaign["priorities"]["swapped"] > 5 and campaign["priorities"]["permuted"] > 0
@@ -295,7 +305,7 @@ def test_fast_campaign_keeps_every_armed_index_above_098_of_its_bound(campaign):
     assert campaign["violations"]["manipulability_below_bound"] == 0, [
         r["detail"] for r in campaign["violation_records"]]
     for w in campaign["worst_ratio"]:
-        assert w is None or w["ratio"] >= C.RATIO_LIMIT
+        assert w is None or w["ratio"] >= common.RATIO_LIMIT
 
 
 @pytest.mark.slow
@@ -303,19 +313,19 @@ def test_replay_reproduces_a_campaign_trajectory(campaign):
     records = campaign["violation_records"]
     if records:
         rec = records[0]
-        res = C.replay(SEED, rec["index"], out=lambda *a: None)
+        res = library.replay(SEED, rec["index"], out=lambda *a: None)
         assert res["violations"][rec["kind"]] == rec["steps_violating"]
         assert res["first"][rec["kind"]]["step"] == rec["step"]
     else:
-        res = C.replay(SEED, 7, out=lambda *a: None)
+        res = library.replay(SEED, 7, out=lambda *a: None)
         assert not any(res["violations"].values())
-    assert res["steps"] == C.make_case(SEED, res["index"], MODEL).steps
+    assert res["steps"] == cases.make_case(SEED, res["index"], MODEL).steps
 
 
 @pytest.mark.slow
 def test_results_do_not_depend_on_the_number_of_processes():
-    a = C.run_trajectory_campaign(6, 11, jobs=1, chunk=2)
-    b = C.run_trajectory_campaign(6, 11, jobs=2, chunk=2)
+    a = trajectories.run_trajectory_campaign(6, 11, jobs=1, chunk=2)
+    b = trajectories.run_trajectory_campaign(6, 11, jobs=2, chunk=2)
     for key in ("violations", "worst_ratio", "coverage", "steps", "families"):
         assert a[key] == b[key], key
 
@@ -328,8 +338,8 @@ def _step_twice(config, q, targets):
     return res, after
 
 
-B_BOUNDS = TpikConfig(manipulability_bounds=C.BOUND_SETS["B"],
-                      transition_bounds=C.BOUND_SETS["B"])
+B_BOUNDS = TpikConfig(manipulability_bounds=common.BOUND_SETS["B"],
+                      transition_bounds=common.BOUND_SETS["B"])
 
 
 
@@ -370,13 +380,13 @@ def test_finding_f2_one_step_from_the_floor_band_below_098_of_the_bound():
     bound = B_BOUNDS.manipulability_bounds[1]
     assert res.ok and res.joint_limited[2]
     assert res.manipulability[1] >= 0.985 * bound
-    assert after.manipulability[1] >= C.RATIO_LIMIT * bound, after.manipulability[1] / bound
+    assert after.manipulability[1] >= common.RATIO_LIMIT * bound, after.manipulability[1] / bound
 
 
 # ------------------------------------------------------------------------ the long run
 @pytest.fixture(scope="module")
 def long_run():
-    return C.run_long(120.0, SEED)
+    return long_run_mod.run_long(120.0, SEED)
 
 
 @pytest.mark.slow
@@ -410,7 +420,7 @@ def test_long_run_refuses_every_garbage_command():
     solver = TpikSolver(MODEL)
     q = np.radians([-30.0, 0.0, -105.0, -60.0, 60.0, 90.0, 90.0, 0.0])
     for _ in range(60):
-        bad, what = C.garbage_targets(rng, valid)
+        bad, what = long_run_mod.garbage_targets(rng, valid)
         res = solver.step(q, bad)
         assert not res.ok, what
         assert np.all(res.joint_velocities == 0.0), what
@@ -419,7 +429,7 @@ def test_long_run_refuses_every_garbage_command():
 # ------------------------------------------------------------------------ fuzzing, outputs, CLI
 @pytest.fixture(scope="module")
 def fuzz():
-    return C.fuzz_generator(400, SEED)
+    return fuzz_mod.fuzz_generator(400, SEED)
 
 
 def test_fuzz_generator_runs_every_group(fuzz):
@@ -434,7 +444,7 @@ def test_writer_json_and_markdown(tmp_path, campaign, long_run, fuzz):
                        "compiled": False, "wall_time_s": 12.0, "command": "test",
                        "nan": math.nan},
               "trajectories": campaign, "long_run": long_run, "fuzz": fuzz}
-    pj, pm = C.write_outputs(result, tmp_path / "out")
+    pj, pm = report.write_outputs(result, tmp_path / "out")
     data = json.loads(pj.read_text())  # strict JSON: NaN and inf written as null
     assert data["meta"]["nan"] is None
     assert data["trajectories"]["trajectories"] == N_TRAJECTORIES
@@ -444,7 +454,7 @@ def test_writer_json_and_markdown(tmp_path, campaign, long_run, fuzz):
     for part in ("Trajectory campaign", "Long run", "Generator fuzzing"):
         assert f"| {part} |" in md
     assert "| Window | Simulated time [s] |" in md
-    for kind in C.LONG_KINDS:
+    for kind in common.LONG_KINDS:
         assert f"| {kind} |" in md
     rows = [line for line in md.splitlines() if line.startswith("| ")]
     header_cols = {}
@@ -460,31 +470,31 @@ def test_writer_json_and_markdown(tmp_path, campaign, long_run, fuzz):
 
 def test_cli_small_run_and_replay(tmp_path, capsys):
     out = tmp_path / "c"
-    status = C.main(["--trajectories", "3", "--long-run-seconds", "6", "--fuzz-cases", "40",
+    status = library.main(["--trajectories", "3", "--long-run-seconds", "6", "--fuzz-cases", "40",
                      "--jobs", "1", "--out", str(out), "--quiet"])
     data = json.loads((out / "campaign.json").read_text())
     assert status == (1 if any(sum(data[k]["violations"].values())
                                for k in ("trajectories", "long_run", "fuzz")) else 0)
     assert (out / "campaign.md").exists()
     assert capsys.readouterr().out == ""
-    C.main(["--seed", "0", "--replay", "2", "--dump-yaml", str(tmp_path / "t2.yaml")])
+    library.main(["--seed", "0", "--replay", "2", "--dump-yaml", str(tmp_path / "t2.yaml")])
     printed = capsys.readouterr().out
     assert "trajectory 2 (seed 0)" in printed and "violations" in printed
     assert (tmp_path / "t2.yaml").read_text().count("name: campaign_0_2") == 1
     with pytest.raises(SystemExit) as exc:
-        C.main(["--trajectories", "-1"])
+        library.main(["--trajectories", "-1"])
     assert exc.value.code == 2
 
 
 def test_dumped_yaml_of_a_line_trajectory_loads_and_starts_where_the_campaign_did(tmp_path):
     from mgaxos_trajectory.scenario import load_scenario
 
-    i = next(i for i in range(50) if C.make_case(SEED, i, MODEL).shape == "line")
+    i = next(i for i in range(50) if cases.make_case(SEED, i, MODEL).shape == "line")
     path = tmp_path / "line.yaml"
-    C.replay(SEED, i, str(path), out=lambda *a: None)
+    library.replay(SEED, i, str(path), out=lambda *a: None)
     sc = load_scenario(path)
     start = sc.resolve_start(sc.build_model())
-    spec = C.make_case(SEED, i, MODEL)
+    spec = cases.make_case(SEED, i, MODEL)
     if "step_errors" not in spec.notes:  # the start targets are the start pose's own
         np.testing.assert_allclose(start.q, spec.q0, atol=1e-6)
     assert [t in sc.tasks for t in TASK_NAMES] == [True] * 4

@@ -18,7 +18,7 @@ import pytest
 
 from mgaxos_kinematics import _entry
 from mgaxos_kinematics import urdf as urdf_cli
-from mgaxos_trajectory import campaign
+from mgaxos_trajectory.campaigns import library as campaign
 
 ROOT = Path(__file__).resolve().parents[1]
 NODE_SCRIPTS = {  # console script -> (package, launcher module, node module)

@@ -87,7 +87,7 @@ setup(
             'teleop_node = mgaxos_trajectory._entry:teleop_main',
             'console_node = mgaxos_trajectory.console_node:main',
             'mgaxos-sim = mgaxos_trajectory.simulate:main',
-            'mgaxos-campaign = mgaxos_trajectory.campaign:main',
+            'mgaxos-campaign = mgaxos_trajectory.campaigns.library:main',
         ],
     },
 )
