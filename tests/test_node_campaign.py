@@ -1,5 +1,6 @@
-"""Unit tests of mgaxos_trajectory.node_campaign's pure helpers (no ROS needed), and a smoke
-run of the campaign itself where ROS 2 Jazzy and the built packages are available."""
+"""Unit tests of the node campaign's pure helpers (mgaxos_trajectory.campaigns.node_*; no ROS
+needed), and a smoke run of the campaign itself where ROS 2 Jazzy and the built packages are
+available."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from mgaxos_kinematics.node_logic import (
     merge_parameters,
     tpik_param_specs,
 )
-from mgaxos_trajectory import node_campaign as nc
+from mgaxos_trajectory.campaigns import node_cases, node_measure, node_report, nodes
 
 # node_logic's norm of a 1e300 vector overflows to inf (and is then rejected, as it must)
 pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
@@ -36,7 +37,7 @@ DECOY = np.array([-0.25, -0.4, -0.15])
 
 # ============================================================================ statistics
 def test_summarize_figures_and_scale():
-    s = nc.summarize(range(1, 101), scale=2.0)
+    s = node_measure.summarize(range(1, 101), scale=2.0)
     assert s["n"] == 100
     assert s["min"] == 2.0 and s["max"] == 200.0
     assert s["median"] == pytest.approx(101.0)
@@ -45,14 +46,14 @@ def test_summarize_figures_and_scale():
 
 
 def test_summarize_ignores_non_finite_and_handles_empty():
-    assert nc.summarize([1.0, math.nan, None, math.inf, 3.0])["n"] == 2
-    empty = nc.summarize([])
+    assert node_measure.summarize([1.0, math.nan, None, math.inf, 3.0])["n"] == 2
+    empty = node_measure.summarize([])
     assert empty["n"] == 0 and empty["median"] is None and empty["p99"] is None
 
 
 def test_rate_from_stamps_periodic_and_unsorted():
     stamps = [10.0 + 0.01 * k for k in range(101)]
-    r = nc.rate_from_stamps(stamps[::-1])
+    r = node_measure.rate_from_stamps(stamps[::-1])
     assert r["n"] == 101
     assert r["rate_hz"] == pytest.approx(100.0)
     assert r["window_s"] == pytest.approx(1.0)
@@ -62,46 +63,46 @@ def test_rate_from_stamps_periodic_and_unsorted():
 
 def test_rate_from_stamps_shows_a_missed_cycle():
     stamps = [0.01 * k for k in range(200) if k != 100]  # one cycle missing
-    r = nc.rate_from_stamps(stamps)
+    r = node_measure.rate_from_stamps(stamps)
     assert r["period_ms"]["max"] == pytest.approx(20.0)
     assert r["rate_hz"] == pytest.approx(198 / 1.99)
-    assert nc.rate_within(r["rate_hz"], 100.0)
+    assert node_measure.rate_within(r["rate_hz"], 100.0)
 
 
 def test_rate_from_stamps_too_few():
     for stamps in ([], [1.0], [2.0, 2.0]):
-        r = nc.rate_from_stamps(stamps)
+        r = node_measure.rate_from_stamps(stamps)
         assert r["rate_hz"] is None and r["period_ms"]["n"] == 0
 
 
 def test_rate_within():
-    assert nc.rate_within(95.0, 100.0)
-    assert nc.rate_within(110.0, 100.0)
-    assert not nc.rate_within(89.9, 100.0)
-    assert not nc.rate_within(None, 100.0)
-    assert not nc.rate_within(800.0, 1000.0)
+    assert node_measure.rate_within(95.0, 100.0)
+    assert node_measure.rate_within(110.0, 100.0)
+    assert not node_measure.rate_within(89.9, 100.0)
+    assert not node_measure.rate_within(None, 100.0)
+    assert not node_measure.rate_within(800.0, 1000.0)
 
 
 def test_velocity_problem():
     vmax = JointLimits().max_velocity
-    assert nc.velocity_problem([0.5] * 8, vmax) is None
-    assert nc.velocity_problem([1.0] * 8, vmax) is None  # at the limit
-    assert nc.velocity_problem([1.0 + 1e-12] * 8, vmax) is None  # within the slack
-    assert "over the limit" in nc.velocity_problem([0.0] * 7 + [1.01], vmax)
-    assert nc.velocity_problem([0.0] * 7 + [math.nan], vmax) == "non-finite"
-    assert nc.velocity_problem([0.0] * 7 + [-math.inf], vmax) == "non-finite"
-    assert "not 8" in nc.velocity_problem([0.0] * 7, vmax)
-    assert nc.velocity_problem(["a"] * 8, vmax) == "not numbers"
+    assert node_measure.velocity_problem([0.5] * 8, vmax) is None
+    assert node_measure.velocity_problem([1.0] * 8, vmax) is None  # at the limit
+    assert node_measure.velocity_problem([1.0 + 1e-12] * 8, vmax) is None  # within the slack
+    assert "over the limit" in node_measure.velocity_problem([0.0] * 7 + [1.01], vmax)
+    assert node_measure.velocity_problem([0.0] * 7 + [math.nan], vmax) == "non-finite"
+    assert node_measure.velocity_problem([0.0] * 7 + [-math.inf], vmax) == "non-finite"
+    assert "not 8" in node_measure.velocity_problem([0.0] * 7, vmax)
+    assert node_measure.velocity_problem(["a"] * 8, vmax) == "not numbers"
 
 
 def test_first_matching_skips_older_and_non_matching_records():
-    R = nc.VelocityRecord
+    R = node_measure.VelocityRecord
     recs = [R(100, 110, False), R(200, 210, True), R(300, 310, False), R(400, 410, True)]
-    assert nc.first_matching(recs, 150, True) == 1
-    assert nc.first_matching(recs, 150, False) == 2
-    assert nc.first_matching(recs, 200, True) == 3  # strictly later than the publish
-    assert nc.first_matching(recs, 0, True, start=2) == 3
-    assert nc.first_matching(recs, 400, True) is None
+    assert node_measure.first_matching(recs, 150, True) == 1
+    assert node_measure.first_matching(recs, 150, False) == 2
+    assert node_measure.first_matching(recs, 200, True) == 3  # strictly later than the publish
+    assert node_measure.first_matching(recs, 0, True, start=2) == 3
+    assert node_measure.first_matching(recs, 400, True) is None
 
 
 def test_measure_latency_matches_each_command_with_its_velocity():
@@ -115,13 +116,13 @@ def test_measure_latency_matches_each_command_with_its_velocity():
         t = 1_000_000_000 + 10_000_000 * len(sent)
         sent.append(move)
         with lock:  # a stale record of the other kind first: must be skipped
-            records.append(nc.VelocityRecord(t + 1_000_000, t + 1_000_000, not move))
+            records.append(node_measure.VelocityRecord(t + 1_000_000, t + 1_000_000, not move))
             if move or len(sent) % 6:
-                records.append(nc.VelocityRecord(t + 2_000_000, t + 3_000_000, move))
+                records.append(node_measure.VelocityRecord(t + 2_000_000, t + 3_000_000, move))
         return t
 
-    e2e, in_node, count, missed = nc.measure_latency(send, records, lock, 0.05, lambda: 0.0,
-                                                     min_samples=12, timeout=0.002)
+    e2e, in_node, count, missed = node_measure.measure_latency(
+        send, records, lock, 0.05, lambda: 0.0, min_samples=12, timeout=0.002)
     assert count == len(sent) >= 12 and count % 2 == 0 and sent[:2] == [True, False]
     assert missed == sum(1 for i, move in enumerate(sent, 1) if not move and i % 6 == 0) >= 2
     assert len(e2e) == len(in_node) == count - missed
@@ -129,38 +130,39 @@ def test_measure_latency_matches_each_command_with_its_velocity():
 
 
 def test_log_line_bound():
-    assert nc.log_line_bound(5, 3.0) == 5 * 4
-    assert nc.log_line_bound(5, 3.2) == 5 * 5
-    assert nc.log_line_bound(1, 0.0) == 1
-    assert nc.log_line_bound(3, 2.0, period_s=0.5) == 3 * 5
+    assert node_measure.log_line_bound(5, 3.0) == 5 * 4
+    assert node_measure.log_line_bound(5, 3.2) == 5 * 5
+    assert node_measure.log_line_bound(1, 0.0) == 1
+    assert node_measure.log_line_bound(3, 2.0, period_s=0.5) == 3 * 5
 
 
 # ============================================================================ commands
 def test_stamp_round_trip_including_negative():
-    msg = nc.blank_command()
+    msg = node_cases.blank_command()
     for t in (0, 1, NOW_NS, -5_000_000_000, -1):
-        nc.set_stamp(msg, t)
+        node_cases.set_stamp(msg, t)
         assert 0 <= msg.header.stamp.nanosec < 1_000_000_000
-        assert nc.stamp_ns(msg) == t
+        assert node_cases.stamp_ns(msg) == t
 
 
 def test_valid_and_hold_commands_are_accepted():
     limits = JointLimits()
-    cmd = command_to_targets(nc.valid_command(nc.blank_command(), NOW_NS, TARGET), limits)
+    cmd = command_to_targets(
+        node_cases.valid_command(node_cases.blank_command(), NOW_NS, TARGET), limits)
     assert cmd.active["position"] and not cmd.is_hold
     np.testing.assert_allclose(cmd.targets.handle_position, TARGET)
-    hold = command_to_targets(nc.hold_command(nc.blank_command(), NOW_NS), limits)
+    hold = command_to_targets(node_cases.hold_command(node_cases.blank_command(), NOW_NS), limits)
     assert hold.is_hold
 
 
-@pytest.mark.parametrize("category", nc.HOSTILE_CATEGORIES)
+@pytest.mark.parametrize("category", node_cases.HOSTILE_CATEGORIES)
 def test_every_hostile_category_is_rejected(category):
     rng = random.Random(category)
     fields = set()
     for k in range(200):
-        msg = nc.hostile_command(nc.blank_command, category, rng, now_ns=NOW_NS + k,
+        msg = node_cases.hostile_command(node_cases.blank_command, category, rng, now_ns=NOW_NS + k,
                                  last_valid_ns=NOW_NS, position=TARGET, decoy=DECOY)
-        field = nc.expected_rejection(msg, NOW_NS * 1e-9)
+        field = node_cases.expected_rejection(msg, NOW_NS * 1e-9)
         assert field is not None, f"{category} accepted: {msg}"
         with pytest.raises(CommandRejected):
             command_to_targets(msg, JointLimits(), previous_stamp=NOW_NS * 1e-9)
@@ -171,22 +173,24 @@ def test_every_hostile_category_is_rejected(category):
 def test_stale_commands_aim_at_the_decoy():
     rng = random.Random(1)
     for _ in range(50):
-        msg = nc.hostile_command(nc.blank_command, "stale_stamp", rng, now_ns=NOW_NS,
-                                 last_valid_ns=NOW_NS, position=TARGET, decoy=DECOY)
-        assert nc.stamp_ns(msg) <= NOW_NS - 1000
+        msg = node_cases.hostile_command(node_cases.blank_command, "stale_stamp", rng,
+                                         now_ns=NOW_NS, last_valid_ns=NOW_NS, position=TARGET,
+                                         decoy=DECOY)
+        assert node_cases.stamp_ns(msg) <= NOW_NS - 1000
         p = msg.handle_position
         np.testing.assert_allclose([p.x, p.y, p.z], DECOY)
-        assert nc.expected_rejection(msg, NOW_NS * 1e-9) == "header.stamp"
+        assert node_cases.expected_rejection(msg, NOW_NS * 1e-9) == "header.stamp"
 
 
 def test_unknown_hostile_category():
     with pytest.raises(ValueError, match="unknown"):
-        nc.hostile_command(nc.blank_command, "polite", random.Random(0), now_ns=NOW_NS,
-                           last_valid_ns=NOW_NS, position=TARGET, decoy=DECOY)
+        node_cases.hostile_command(node_cases.blank_command, "polite", random.Random(0),
+                                   now_ns=NOW_NS, last_valid_ns=NOW_NS, position=TARGET,
+                                   decoy=DECOY)
 
 
 def test_hostile_schedule():
-    sched = nc.hostile_schedule(nc.blank_command, random.Random(3), seconds=2.0,
+    sched = node_cases.hostile_schedule(node_cases.blank_command, random.Random(3), seconds=2.0,
                                 start_ns=NOW_NS + 10**9, reference_ns=NOW_NS,
                                 position=TARGET, decoy=DECOY)
     assert len(sched) == 2000
@@ -196,9 +200,9 @@ def test_hostile_schedule():
     assert len(valid) == 100
     assert all(c.rejected_field is None for c in valid)
     assert all(c.rejected_field is not None for c in sched if c.category != "valid")
-    stamps = [nc.stamp_ns(c.msg) for c in valid]
+    stamps = [node_cases.stamp_ns(c.msg) for c in valid]
     assert stamps == sorted(stamps) and stamps[0] > NOW_NS
-    assert {c.category for c in sched} == {"valid", *nc.HOSTILE_CATEGORIES}
+    assert {c.category for c in sched} == {"valid", *node_cases.HOSTILE_CATEGORIES}
     # in order, the node's own validation accepts exactly the valid ones
     previous = NOW_NS * 1e-9
     for c in sched:
@@ -212,7 +216,7 @@ def test_hostile_schedule():
 
 def test_hostile_schedule_is_reproducible():
     def build():
-        return nc.hostile_schedule(nc.blank_command, random.Random(9), seconds=0.2,
+        return node_cases.hostile_schedule(node_cases.blank_command, random.Random(9), seconds=0.2,
                                    start_ns=NOW_NS, reference_ns=NOW_NS - 10**9,
                                    position=TARGET, decoy=DECOY)
     a, b = build(), build()
@@ -229,7 +233,7 @@ def tpik_values():
 def test_bad_parameter_requests_are_all_invalid(tpik_values):
     specs = tpik_param_specs()
     names = {s.name for s in specs}
-    reqs = nc.bad_parameter_requests(tpik_values, random.Random(5), 300)
+    reqs = node_cases.bad_parameter_requests(tpik_values, random.Random(5), 300)
     assert len(reqs) == 300
     services = [r["service"] for r in reqs]
     assert services.count("set_parameters") == services.count("set_parameters_atomically")
@@ -237,7 +241,7 @@ def test_bad_parameter_requests_are_all_invalid(tpik_values):
     for r in reqs:
         changes = r["changes"]
         assert changes and r["what"]
-        if any(v is nc.NOT_SET for v in changes.values()):
+        if any(v is node_cases.NOT_SET for v in changes.values()):
             kinds["NOT_SET"] += 1  # refused by rclpy: a statically typed parameter
             continue
         if set(changes) - names:
@@ -272,7 +276,7 @@ def _ros_type(value) -> str:
 
 def test_mixed_requests_carry_good_changes_that_alone_are_valid(tpik_values):
     specs = tpik_param_specs()
-    reqs = nc.bad_parameter_requests(tpik_values, random.Random(11), 200)
+    reqs = node_cases.bad_parameter_requests(tpik_values, random.Random(11), 200)
     mixed = [r for r in reqs if r["good"]]
     assert len(mixed) > 10
     for r in mixed:
@@ -286,7 +290,7 @@ def test_mixed_requests_carry_good_changes_that_alone_are_valid(tpik_values):
 
 # ============================================================================ the report
 def _report():
-    v = nc.Violation("hostile", "something | odd", "detail", "do this")
+    v = node_report.Violation("hostile", "something | odd", "detail", "do this")
     return {
         "meta": {"date": "2026-12-14", "ros_distro": "jazzy", "rmw": "rmw_cyclonedds_cpp",
                  "domain_id": 82, "python": "3.11", "numpy": "1.24", "numba": False,
@@ -297,21 +301,21 @@ def _report():
              "violations": [v.as_dict()], "figures": "1000 msg/s", "x": np.float64(math.nan)},
             {"name": "params", "tried": "bad sets", "count": 40, "violations": [],
              "figures": "0 changed", "n": np.int64(3), "flag": np.bool_(True),
-             "marker": nc.NOT_SET},
+             "marker": node_cases.NOT_SET},
         ],
         "performance": [{
             "rate_hz": 100.0,
-            "rate": nc.rate_from_stamps([0.01 * k for k in range(100)]),
-            "solve_ms": nc.summarize([0.8, 0.9]),
-            "latency_e2e_ms": nc.summarize([5.0, 6.0, 7.0]),
-            "latency_in_node_ms": nc.summarize([4.0, 5.0]),
+            "rate": node_measure.rate_from_stamps([0.01 * k for k in range(100)]),
+            "solve_ms": node_measure.summarize([0.8, 0.9]),
+            "latency_e2e_ms": node_measure.summarize([5.0, 6.0, 7.0]),
+            "latency_in_node_ms": node_measure.summarize([4.0, 5.0]),
         }],
         "notes": ["a note"],
     }
 
 
 def test_render_markdown():
-    md = nc.render_markdown(_report())
+    md = node_report.render_markdown(_report())
     lines = md.splitlines()
     header = "| case | what was tried | how many | violations | figures |"
     assert header in lines
@@ -330,24 +334,24 @@ def test_render_markdown():
 def test_render_markdown_escapes_pipes_in_cells():
     rep = _report()
     rep["cases"][0]["figures"] = "a | b"
-    md = nc.render_markdown(rep)
+    md = node_report.render_markdown(rep)
     assert "| a \\| b |" in md
 
 
 def test_write_report(tmp_path):
-    jpath, mpath = nc.write_report(tmp_path / "out", _report())
+    jpath, mpath = node_report.write_report(tmp_path / "out", _report())
     data = json.loads(jpath.read_text())
     assert data["cases"][0]["x"] == "nan"
     assert data["cases"][1]["n"] == 3 and data["cases"][1]["flag"] is True
     assert data["cases"][1]["marker"] == "NOT_SET"
-    assert mpath.read_text() == nc.render_markdown(_report())
+    assert mpath.read_text() == node_report.render_markdown(_report())
 
 
 def test_main_rejects_bad_arguments(tmp_path):
     with pytest.raises(SystemExit):
-        nc.main(["--out", str(tmp_path), "--duration", "0"])
+        nodes.main(["--out", str(tmp_path), "--duration", "0"])
     with pytest.raises(SystemExit):
-        nc.main(["--out", str(tmp_path), "--cycles", "0"])
+        nodes.main(["--out", str(tmp_path), "--cycles", "0"])
 
 
 # ============================================================================ smoke (ROS)
@@ -375,7 +379,7 @@ def test_smoke_run_under_ros(tmp_path):
     env = {**os.environ, "ROS_DOMAIN_ID": os.environ.get("MGAXOS_CAMPAIGN_DOMAIN_ID", "83")}
     t0 = time.monotonic()
     proc = subprocess.run(
-        [sys.executable, "-m", "mgaxos_trajectory.node_campaign", "--out", str(tmp_path),
+        [sys.executable, "-m", "mgaxos_trajectory.campaigns.nodes", "--out", str(tmp_path),
          "--duration", "8", "--cycles", "1", "--domain-id", env["ROS_DOMAIN_ID"]],
         env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

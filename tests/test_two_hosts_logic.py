@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from mgaxos_trajectory import two_hosts
-from mgaxos_trajectory.node_campaign import blank_command, valid_command
+from mgaxos_trajectory.campaigns.node_cases import blank_command, valid_command
 
 ROOT = Path(__file__).resolve().parents[1]
 NETNS = ROOT / "scripts" / "netns_hosts.sh"
