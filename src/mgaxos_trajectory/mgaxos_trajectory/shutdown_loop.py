@@ -31,7 +31,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .node_campaign import _config_dir, _loopback_environment, _Proc
+from .campaigns.node_processes import _config_dir, _loopback_environment, _Proc
 
 #: node -> (package, executable, parameter file in config/)
 NODES = {

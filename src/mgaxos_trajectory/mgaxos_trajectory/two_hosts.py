@@ -53,17 +53,8 @@ import numpy as np
 
 from mgaxos_kinematics.dh import READY_POSE
 
-from .node_campaign import (
-    VelocityRecord,
-    _circle,
-    _paper_model,
-    hold_command,
-    measure_latency,
-    rate_from_stamps,
-    set_stamp,
-    summarize,
-    valid_command,
-)
+from .campaigns.node_cases import _circle, _paper_model, hold_command, set_stamp, valid_command
+from .campaigns.node_measure import VelocityRecord, measure_latency, rate_from_stamps, summarize
 
 __all__ = ["COMMAND_FIELDS", "Probe", "command_fields", "main", "match_request",
            "stamp_offset_ns"]
