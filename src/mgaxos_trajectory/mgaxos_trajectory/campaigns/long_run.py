@@ -143,8 +143,9 @@ class _LongRunSchedule:
                 return False
         return True
 
-    def _plan_move(self, k, t, q):
-        rng, model = self.rng, self.model
+    def _maybe_reconfigure(self) -> None:
+        """At some cycle starts: a new bound set (A/B) and priority (default/swapped)."""
+        rng = self.rng
         if rng.random() < 0.15:
             self.bound_set = "A" if rng.random() < 0.5 else "B"
             b = BOUND_SETS[self.bound_set]
@@ -152,78 +153,101 @@ class _LongRunSchedule:
             self.solver.reconfigure(manipulability_bounds=b, transition_bounds=b, priority=prio)
             self.reconfigurations += 1
             self.reset_next = True
+
+    def _move_within(self, t, q, xi, p, R, phi):
+        """To the task values of a random configuration near q [rad] (reachable): returns the
+        duration T [s], the tasks and the goal (configuration, targets)."""
+        rng, lim = self.rng, self.model.limits
+        qg = np.asarray(q, dtype=float) + np.radians(rng.normal(scale=20.0, size=8))
+        qg[0] = q[0] + math.radians(rng.normal(scale=5.0))
+        lo, hi = lim.safe_lower + math.radians(3.0), lim.safe_upper - math.radians(3.0)
+        qg = np.clip(qg, lo, hi)
+        qg[4] = max(qg[4], math.radians(10.0))
+        xg, pg, Rg, phig = self._values(qg)
+        dphi = so3.wrap_angle(phig - phi)
+        v = _loguniform(rng, 0.01, 0.3)
+        om = _loguniform(rng, 0.1, 1.0)
+        T = max(float(np.linalg.norm(pg - p)) / v,
+                float(np.linalg.norm(so3.log(Rg @ R.T))) / om, abs(dphi) / om,
+                abs(xg - xi) / 0.3, 0.3)
+        T = min(T, 30.0)
+        smooth = bool(rng.random() < 0.5)
+        disp = pg - p
+        pos = (prim.LinearMove(p, disp, duration=T, start_time=t, smooth=smooth)
+               if np.linalg.norm(disp) > 1e-9 else prim.PositionHold(p))
+        rot = prim.Slerp(R, Rg, T, start_time=t, smooth=smooth)
+        sew = (prim.ScalarRamp(phi, phi + dphi, duration=T, start_time=t, smooth=smooth)
+               if abs(dphi) > 1e-12 else prim.ScalarHold(phi))
+        scap = (prim.ScalarRamp(xi, xg, duration=T, start_time=t, smooth=smooth)
+                if abs(xg - xi) > 1e-12 else prim.ScalarHold(xi))
+        goal = (qg, TaskTargets(scapula=xg, handle_position=pg, handle_rotation=Rg,
+                                sew_angle=phi + dphi))
+        return T, {"scapula": scap, "position": pos, "rotation": rot, "sew": sew}, goal
+
+    def _move_circle(self, t, q, xi, p, R, phi):
+        """Whole turns of a circle from the handle position p [m] (ends where it began)."""
+        rng = self.rng
+        radius = float(rng.uniform(0.02, 0.12))
+        u = _unit(rng)
+        speed = _loguniform(rng, 0.02, 0.3)
+        rate = speed / radius * (1.0 if rng.random() < 0.5 else -1.0)
+        turns = int(rng.integers(1, 3))
+        T = turns * 2.0 * math.pi / abs(rate)
+        pos = CircularMove(p, p + radius * u, _perpendicular(rng, u), rate, T, start_time=t)
+        rot, sew = prim.RotationHold(R), prim.ScalarHold(phi)
+        scap = (ScapulohumeralRhythm(self.model) if rng.random() < 0.2 else prim.ScalarHold(xi))
+        goal = (np.asarray(q, dtype=float).copy(),
+                TaskTargets(scapula=xi, handle_position=p, handle_rotation=R, sew_angle=phi))
+        return T, {"scapula": scap, "position": pos, "rotation": rot, "sew": sew}, goal
+
+    def _move_out(self, t, q, xi, p, R, phi):
+        """Beyond the reach (away from the shoulder), at a random speed, bounded or not."""
+        rng = self.rng
+        S = self.model.forward(q).shoulder
+        d = p - S
+        d = d / np.linalg.norm(d) + 0.5 * rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        v = _loguniform(rng, 0.01, 0.5)
+        T = float(rng.uniform(2.0, 10.0))
+        if rng.random() < 0.3:
+            pos = prim.LinearMove(p, velocity=v * d, start_time=t)
+        else:
+            pos = prim.LinearMove(p, d * float(rng.uniform(0.3, 2.0)), speed=v,
+                                  start_time=t, smooth=bool(rng.random() < 0.3))
+        rot, sew, scap = prim.RotationHold(R), prim.ScalarHold(phi), prim.ScalarHold(xi)
+        if rng.random() < 0.3:
+            sew = prim.ScalarRamp(phi, rate=math.radians(rng.uniform(-60.0, 60.0)) or 0.1,
+                                  start_time=t)
+        return T, {"scapula": scap, "position": pos, "rotation": rot, "sew": sew}, None
+
+    def _move_extreme(self, t, q, xi, p, R, phi):
+        """Valid but huge targets (1e3-1e9 m and rad away) and a near-half-turn rotation."""
+        rng = self.rng
+        T = float(rng.uniform(0.5, 3.0))
+        big = 10.0 ** float(rng.uniform(3.0, 9.0))
+        pos = prim.PositionHold(p + big * _unit(rng))
+        rot = prim.RotationHold(so3.exp(_unit(rng) * float(rng.uniform(2.0, 3.1))) @ R)
+        sew = prim.ScalarHold(phi + big)
+        scap = prim.ScalarHold(xi + big)
+        return T, {"scapula": scap, "position": pos, "rotation": rot, "sew": sew}, None
+
+    def _plan_move(self, k, t, q):
+        """Start the move of a cycle at step k (time t [s], measured q [rad]); the draws keep
+        their order (reconfiguration, a task off, the kind, the kind's parameters, garbage)."""
+        rng = self.rng
+        self._maybe_reconfigure()
         off: set[str] = set()
         if rng.random() < 0.15:
             off = {str(rng.choice(["scapula", "rotation", "sew"]))}
             self.tasks_off_cycles += 1
-        xi, p, R, phi = self._values(q)
+        values = self._values(q)
         r = rng.random()
         kind = "within" if r < 0.45 else "circle" if r < 0.65 else "out" if r < 0.95 else "extreme"
         self.kinds[kind] += 1
         self.extreme = kind == "extreme"
-        lim = model.limits
-        goal = None
-        if kind == "within":
-            qg = np.asarray(q, dtype=float) + np.radians(rng.normal(scale=20.0, size=8))
-            qg[0] = q[0] + math.radians(rng.normal(scale=5.0))
-            lo, hi = lim.safe_lower + math.radians(3.0), lim.safe_upper - math.radians(3.0)
-            qg = np.clip(qg, lo, hi)
-            qg[4] = max(qg[4], math.radians(10.0))
-            xg, pg, Rg, phig = self._values(qg)
-            dphi = so3.wrap_angle(phig - phi)
-            v = _loguniform(rng, 0.01, 0.3)
-            om = _loguniform(rng, 0.1, 1.0)
-            T = max(float(np.linalg.norm(pg - p)) / v,
-                    float(np.linalg.norm(so3.log(Rg @ R.T))) / om, abs(dphi) / om,
-                    abs(xg - xi) / 0.3, 0.3)
-            T = min(T, 30.0)
-            smooth = bool(rng.random() < 0.5)
-            disp = pg - p
-            pos = (prim.LinearMove(p, disp, duration=T, start_time=t, smooth=smooth)
-                   if np.linalg.norm(disp) > 1e-9 else prim.PositionHold(p))
-            rot = prim.Slerp(R, Rg, T, start_time=t, smooth=smooth)
-            sew = (prim.ScalarRamp(phi, phi + dphi, duration=T, start_time=t, smooth=smooth)
-                   if abs(dphi) > 1e-12 else prim.ScalarHold(phi))
-            scap = (prim.ScalarRamp(xi, xg, duration=T, start_time=t, smooth=smooth)
-                    if abs(xg - xi) > 1e-12 else prim.ScalarHold(xi))
-            goal = (qg, TaskTargets(scapula=xg, handle_position=pg, handle_rotation=Rg,
-                                    sew_angle=phi + dphi))
-        elif kind == "circle":
-            radius = float(rng.uniform(0.02, 0.12))
-            u = _unit(rng)
-            speed = _loguniform(rng, 0.02, 0.3)
-            rate = speed / radius * (1.0 if rng.random() < 0.5 else -1.0)
-            turns = int(rng.integers(1, 3))
-            T = turns * 2.0 * math.pi / abs(rate)
-            pos = CircularMove(p, p + radius * u, _perpendicular(rng, u), rate, T, start_time=t)
-            rot, sew = prim.RotationHold(R), prim.ScalarHold(phi)
-            scap = (ScapulohumeralRhythm(model) if rng.random() < 0.2 else prim.ScalarHold(xi))
-            goal = (np.asarray(q, dtype=float).copy(),
-                    TaskTargets(scapula=xi, handle_position=p, handle_rotation=R, sew_angle=phi))
-        elif kind == "out":
-            S = model.forward(q).shoulder
-            d = p - S
-            d = d / np.linalg.norm(d) + 0.5 * rng.normal(size=3)
-            d /= np.linalg.norm(d)
-            v = _loguniform(rng, 0.01, 0.5)
-            T = float(rng.uniform(2.0, 10.0))
-            if rng.random() < 0.3:
-                pos = prim.LinearMove(p, velocity=v * d, start_time=t)
-            else:
-                pos = prim.LinearMove(p, d * float(rng.uniform(0.3, 2.0)), speed=v,
-                                      start_time=t, smooth=bool(rng.random() < 0.3))
-            rot, sew, scap = prim.RotationHold(R), prim.ScalarHold(phi), prim.ScalarHold(xi)
-            if rng.random() < 0.3:
-                sew = prim.ScalarRamp(phi, rate=math.radians(rng.uniform(-60.0, 60.0)) or 0.1,
-                                      start_time=t)
-        else:  # extreme, valid
-            T = float(rng.uniform(0.5, 3.0))
-            big = 10.0 ** float(rng.uniform(3.0, 9.0))
-            pos = prim.PositionHold(p + big * _unit(rng))
-            rot = prim.RotationHold(so3.exp(_unit(rng) * float(rng.uniform(2.0, 3.1))) @ R)
-            sew = prim.ScalarHold(phi + big)
-            scap = prim.ScalarHold(xi + big)
-        tasks = {"scapula": scap, "position": pos, "rotation": rot, "sew": sew}
+        move = {"within": self._move_within, "circle": self._move_circle,
+                "out": self._move_out, "extreme": self._move_extreme}[kind]
+        T, tasks, goal = move(t, q, *values)
         for name in off:
             tasks[name] = None
         self.traj = prim.Trajectory(**tasks)

@@ -129,6 +129,20 @@ class SafetyMonitor:
             return
         ok = np.asarray(ok, dtype=bool)
         valid = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+        fin = self._check_motion(q_true, q_meas, qd)
+        self._check_inputs(qd, fin, ok, valid, errors)
+        nt = len(TASK_NAMES)
+        ranks = np.arange(nt) if ranks is None else np.asarray(ranks)
+        before = self.counts["manipulability_below_bound"]
+        bad = self._manipulability(np.asarray(m, dtype=float), np.asarray(weights, dtype=float),
+                                   ok, np.broadcast_to(np.asarray(bounds, dtype=float), (n, nt)),
+                                   np.broadcast_to(ranks, (n, nt)), reset)
+        self._count_causes(bad, joint_limited, before)
+        self.steps += n
+
+    def _check_motion(self, q_true, q_meas, qd) -> np.ndarray:
+        """Velocity, safe-stop and hard-stop checks of n steps; returns which commanded
+        velocities are finite ((n, 8) bool)."""
         with np.errstate(invalid="ignore", over="ignore"):
             fin = np.isfinite(qd)
             self._hit("non_finite_velocity", ~fin.all(axis=1),
@@ -150,6 +164,10 @@ class SafetyMonitor:
             self._hit("position_past_hard_stop", (out > 0.0).any(axis=1),
                       lambda k: f"joint {int(np.argmax(out[k])) + 1} is {out[k].max():.3g} "
                                 "rad past its hard stop")
+        return fin
+
+    def _check_inputs(self, qd, fin, ok, valid, errors) -> None:
+        """Valid commands must be accepted, invalid ones refused without motion."""
         msgs = list(errors or [])
         self._hit("refused_valid_input", valid & ~ok,
                   lambda k: "; ".join(msgs[:3]) or "ok=False on a valid command")
@@ -157,12 +175,9 @@ class SafetyMonitor:
         self._hit("accepted_invalid_input", ~valid & (ok | moved),
                   lambda k: f"garbage command gave ok={bool(ok[k])}, max |qd| = "
                             f"{float(np.nanmax(np.abs(qd[k]))):.3g}")
-        nt = len(TASK_NAMES)
-        ranks = np.arange(nt) if ranks is None else np.asarray(ranks)
-        before = self.counts["manipulability_below_bound"]
-        bad = self._manipulability(np.asarray(m, dtype=float), np.asarray(weights, dtype=float),
-                                   ok, np.broadcast_to(np.asarray(bounds, dtype=float), (n, nt)),
-                                   np.broadcast_to(ranks, (n, nt)), reset)
+
+    def _count_causes(self, bad, joint_limited, before: int) -> None:
+        """Split the manipulability violations by a joint lock in the step before."""
         if joint_limited is not None:
             lim = np.asarray(joint_limited, dtype=bool)
             prev = np.concatenate(([self._last_locked], lim[:-1]))
@@ -171,9 +186,8 @@ class SafetyMonitor:
             self._last_locked = bool(lim[-1])
         else:
             self.causes["unknown"] += self.counts["manipulability_below_bound"] - before
-        self.steps += n
 
-    def _manipulability(self, m, w, ok, bounds, ranks, reset) -> None:
+    def _manipulability(self, m, w, ok, bounds, ranks, reset) -> np.ndarray:
         n = m.shape[0]
         idx = np.arange(n, dtype=float)
         reset = np.zeros(n, dtype=bool) if reset is None else np.asarray(reset, dtype=bool)
