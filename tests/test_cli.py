@@ -23,11 +23,11 @@ from mgaxos_trajectory import campaign
 ROOT = Path(__file__).resolve().parents[1]
 NODE_SCRIPTS = {  # console script -> (package, launcher module, node module)
     "tpik_node": ("mgaxos_kinematics", "mgaxos_kinematics._entry",
-                  "mgaxos_kinematics.tpik_node"),
+                  "mgaxos_kinematics.ros.tpik_node"),
     "servo_sim_node": ("mgaxos_servo_sim", "mgaxos_servo_sim._entry",
-                       "mgaxos_servo_sim.servo_node"),
+                       "mgaxos_servo_sim.ros.servo_node"),
     "trajectory_generator_node": ("mgaxos_trajectory", "mgaxos_trajectory._entry",
-                                  "mgaxos_trajectory.trajectory_node"),
+                                  "mgaxos_trajectory.ros.trajectory_node"),
 }
 
 

@@ -20,7 +20,7 @@ import pytest
 
 from mgaxos_kinematics.dh import READY_POSE, LinkLengths
 from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.node_logic import ParameterError
+from mgaxos_kinematics.ros.params import ParameterError
 from mgaxos_trajectory import console_logic as cl
 from mgaxos_trajectory.console_logic import (
     ConsoleConfig,

@@ -15,18 +15,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mgaxos_kinematics.limits import JointLimits
-from mgaxos_kinematics.node_logic import (
+from mgaxos_kinematics.control import (
     CommandRejected,
-    ParameterError,
     build_tpik_settings,
     command_to_targets,
-    merge_parameters,
     tpik_param_specs,
 )
+from mgaxos_kinematics.limits import JointLimits
+from mgaxos_kinematics.ros.params import ParameterError, merge_parameters
 from mgaxos_trajectory import node_campaign as nc
 
-# node_logic's norm of a 1e300 vector overflows to inf (and is then rejected, as it must)
+# command_to_targets' norm of a 1e300 vector overflows to inf (and is then rejected, as it must)
 pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 
 NOW_NS = 1_797_000_000_123_456_789

@@ -14,9 +14,7 @@ import yaml
 from conftest import COMFORT_DEG, paper_model
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.dh import JOINT_NAMES, LENGTH_RANGES, LinkLengths
-from mgaxos_kinematics.limits import JointLimits
-from mgaxos_kinematics.node_logic import (
+from mgaxos_kinematics.control import (
     BASE_FRAME_ID,
     STATE_ERROR,
     STATE_HOLD_NO_COMMAND,
@@ -26,18 +24,17 @@ from mgaxos_kinematics.node_logic import (
     STATE_TRACKING,
     ClockSkew,
     CommandRejected,
-    LogThrottle,
-    ParameterError,
-    ParamSpec,
     TpikCore,
     build_tpik_settings,
     command_to_targets,
     joint_state_to_configuration,
-    merge_parameters,
     safe_velocities,
     status_fields,
     tpik_param_specs,
 )
+from mgaxos_kinematics.dh import JOINT_NAMES, LENGTH_RANGES, LinkLengths
+from mgaxos_kinematics.limits import JointLimits
+from mgaxos_kinematics.ros.params import LogThrottle, ParameterError, ParamSpec, merge_parameters
 from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
 from mgaxos_kinematics.tpik import TpikConfig, TpikResult
 
@@ -790,7 +787,7 @@ def test_launch_helpers(tmp_path):
 
 
 def test_callback_load_counts_and_shares():
-    from mgaxos_kinematics.node_logic import CallbackLoad
+    from mgaxos_kinematics.ros.params import CallbackLoad
 
     t = [100.0]
     load = CallbackLoad(lambda: t[0])

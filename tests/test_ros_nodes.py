@@ -43,12 +43,12 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from mgaxos_kinematics import node_logic  # noqa: E402
+from mgaxos_kinematics import control  # noqa: E402
 from mgaxos_kinematics.dh import JOINT_NAMES  # noqa: E402
-from mgaxos_kinematics.tpik_node import TpikNode  # noqa: E402
+from mgaxos_kinematics.ros.tpik_node import TpikNode  # noqa: E402
 from mgaxos_msgs.msg import TaskCommand, TpikStatus  # noqa: E402
-from mgaxos_servo_sim.servo_node import ServoSimNode, servo_param_specs  # noqa: E402
-from mgaxos_trajectory.trajectory_node import (  # noqa: E402
+from mgaxos_servo_sim.ros.servo_node import ServoSimNode, servo_param_specs  # noqa: E402
+from mgaxos_trajectory.ros.trajectory_node import (  # noqa: E402
     TrajectoryGeneratorNode,
     trajectory_param_specs,
 )
@@ -59,14 +59,14 @@ def _yaml(name):
 
 
 def test_constants_match_the_messages():
-    assert TaskCommand.BASE_FRAME_ID == node_logic.BASE_FRAME_ID
+    assert TaskCommand.BASE_FRAME_ID == control.BASE_FRAME_ID
     for name in ("HOLD_NO_COMMAND", "HOLD_STALE_COMMAND", "HOLD_STALE_JOINT_STATES",
                  "TRACKING", "STOPPED", "ERROR"):
-        assert getattr(TpikStatus, f"STATE_{name}") == getattr(node_logic, f"STATE_{name}")
+        assert getattr(TpikStatus, f"STATE_{name}") == getattr(control, f"STATE_{name}")
 
 
 def test_yaml_keys_are_declared_parameters():
-    assert set(_yaml("tpik.yaml")) <= {s.name for s in node_logic.tpik_param_specs()}
+    assert set(_yaml("tpik.yaml")) <= {s.name for s in control.tpik_param_specs()}
     assert set(_yaml("servo_sim.yaml")) <= {s.name for s in servo_param_specs()}
     flat = {k for k in _yaml("trajectory_generator.yaml")}
     assert flat <= {s.name for s in trajectory_param_specs()}

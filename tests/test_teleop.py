@@ -19,13 +19,13 @@ import yaml
 from conftest import COMFORT_DEG, paper_model
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.node_logic import (
+from mgaxos_kinematics.control import (
     BASE_FRAME_ID,
     MAX_ANGULAR_RATE,
     MAX_LINEAR_RATE,
-    ParameterError,
     command_to_targets,
 )
+from mgaxos_kinematics.ros.params import ParameterError
 from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_trajectory import _entry, rhythm
 from mgaxos_trajectory.runner import BOUND_TOLERANCE

@@ -85,7 +85,7 @@ setup(
             # through a launcher that says "ROS 2 Jazzy is not sourced" instead of a traceback
             'trajectory_generator_node = mgaxos_trajectory._entry:main',
             'teleop_node = mgaxos_trajectory._entry:teleop_main',
-            'console_node = mgaxos_trajectory.console_node:main',
+            'console_node = mgaxos_trajectory.ros.console_node:main',
             'mgaxos-sim = mgaxos_trajectory.simulate:main',
             'mgaxos-campaign = mgaxos_trajectory.campaign:main',
         ],

@@ -37,4 +37,4 @@ def run_ros_node(module: str, script: str):
 
 def main():
     """``tpik_node``."""
-    return run_ros_node("mgaxos_kinematics.tpik_node", "tpik_node")
+    return run_ros_node("mgaxos_kinematics.ros.tpik_node", "tpik_node")

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import pytest
 
-from mgaxos_kinematics.dds import use_loopback_dds
+from mgaxos_kinematics.ros.dds import use_loopback_dds
 
 DDS_ENV = use_loopback_dds(Path(__file__).resolve().parents[3] / "config", 80)
 
@@ -50,20 +50,20 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
+from mgaxos_kinematics.control import CommandRejected, command_to_targets  # noqa: E402
 from mgaxos_kinematics.dh import JOINT_NAMES, READY_POSE, LinkLengths  # noqa: E402
 from mgaxos_kinematics.limits import JointLimits  # noqa: E402
 from mgaxos_kinematics.model import ExoskeletonModel  # noqa: E402
-from mgaxos_kinematics.node_logic import CommandRejected, command_to_targets  # noqa: E402
 from mgaxos_msgs.msg import TaskCommand, TpikStatus  # noqa: E402
 
-#: node_logic.command_to_targets skips the ordering check for stamps <= 0, so a command
+#: control.command_to_targets skips the ordering check for stamps <= 0, so a command
 #: stamped before 1970 (sec < 0; TaskCommand allows it) is accepted and becomes the new
 #: ordering reference: any stale command is accepted after it (reported with issue 6, with
 #: a fix). True: test_3 asserts that this is still so (a strict expected failure); set it to
 #: False together with the fix, and test_3 asserts that both commands are rejected.
 NEGATIVE_STAMP_BUG = False
 
-#: ros_main.run_node lets rclpy's signal handler shut the context down before on_exit runs,
+#: node_tools.run_node lets rclpy's signal handler shut the context down before on_exit runs,
 #: so the tpik node's zero velocity command on SIGINT/SIGTERM never goes out and the servo
 #: keeps the last non-zero one (until its watchdog, if it has one). True: test_8 asserts that
 #: this is still so (a strict expected failure); set it to False together with the fix.

@@ -10,4 +10,4 @@ __all__ = ["main"]
 
 def main():
     """``servo_sim_node``."""
-    return run_ros_node("mgaxos_servo_sim.servo_node", "servo_sim_node")
+    return run_ros_node("mgaxos_servo_sim.ros.servo_node", "servo_sim_node")

@@ -24,7 +24,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from mgaxos_trajectory.launch_dds import dds_arguments
+from mgaxos_trajectory.ros.launch_dds import dds_arguments
 
 CONFIG = Path(get_package_share_directory("mgaxos_trajectory")) / "config"
 INPUTS = ("scenario", "teleop")
@@ -43,7 +43,7 @@ def _teleop_overrides(scenario: str) -> dict:
 
 
 def _setup(context):
-    from mgaxos_trajectory.launch_dds import dds_actions
+    from mgaxos_trajectory.ros.launch_dds import dds_actions
 
     actions = dds_actions(context, CONFIG)
     source = LaunchConfiguration("input").perform(context).strip().lower()

@@ -29,7 +29,7 @@ from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from mgaxos_trajectory.launch_dds import dds_arguments
+from mgaxos_trajectory.ros.launch_dds import dds_arguments
 
 CONFIG = Path(get_package_share_directory("mgaxos_trajectory")) / "config"
 
@@ -48,7 +48,7 @@ def _setup(context):
         scenario_servo_parameters,
         scenario_tpik_parameters,
     )
-    from mgaxos_trajectory.launch_dds import dds_actions
+    from mgaxos_trajectory.ros.launch_dds import dds_actions
     from mgaxos_trajectory.scenario import load_scenario
 
     actions = dds_actions(context, CONFIG)

@@ -11,9 +11,9 @@ __all__ = ["main", "teleop_main"]
 
 def main():
     """``trajectory_generator_node``."""
-    return run_ros_node("mgaxos_trajectory.trajectory_node", "trajectory_generator_node")
+    return run_ros_node("mgaxos_trajectory.ros.trajectory_node", "trajectory_generator_node")
 
 
 def teleop_main():
     """``teleop_node``."""
-    return run_ros_node("mgaxos_trajectory.teleop_node", "teleop_node")
+    return run_ros_node("mgaxos_trajectory.ros.teleop_node", "teleop_node")

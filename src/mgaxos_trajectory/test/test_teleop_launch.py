@@ -34,7 +34,7 @@ from pathlib import Path
 
 import pytest
 
-from mgaxos_kinematics.dds import use_loopback_dds
+from mgaxos_kinematics.ros.dds import use_loopback_dds
 
 DDS_ENV = use_loopback_dds(Path(__file__).resolve().parents[3] / "config", 77)
 
@@ -54,10 +54,10 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState, Joy  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
+from mgaxos_kinematics.control import CommandRejected, command_to_targets  # noqa: E402
 from mgaxos_kinematics.dh import LinkLengths  # noqa: E402
 from mgaxos_kinematics.limits import JointLimits  # noqa: E402
 from mgaxos_kinematics.model import ExoskeletonModel  # noqa: E402
-from mgaxos_kinematics.node_logic import CommandRejected, command_to_targets  # noqa: E402
 from mgaxos_msgs.msg import TaskCommand, TpikStatus  # noqa: E402
 from mgaxos_trajectory.teleop_logic import TeleopConfig  # noqa: E402
 

@@ -1,16 +1,139 @@
-"""The one ``main()`` of every MGAXOS node: spin until shutdown, exit cleanly on a signal."""
+"""The one module every MGAXOS node imports its helpers from (rclpy).
+
+* Parameters with descriptors and atomic updates: :func:`declare_specs` declares a node's
+  :class:`ParamSpec` list (descriptions, ranges, read-only flags via :func:`descriptor_for`);
+  :func:`parameter_changes` and :func:`merge_parameters` turn a set-parameters callback into
+  one validated whole set, applied all-or-nothing; :func:`integers_as_doubles` lets ``ros2
+  param set`` give ``5`` for a double.
+* The signal-safe main: :func:`run_node` (spin until SIGINT / SIGTERM / shutdown, then the
+  node's ``on_exit`` with the context still valid) and :func:`take_pending` (empty a
+  subscription's queue in one callback).
+* Throttled logging and callback load: :class:`LogThrottle`, :class:`CallbackLoad`.
+* Loopback DDS set-up: :func:`use_loopback_dds`.
+
+The rclpy-free pieces live in :mod:`.params` and :mod:`.dds` (tested without ROS) and are
+re-exported here, so that a node needs this one import.
+"""
 
 from __future__ import annotations
 
 import signal
 import threading
 from collections.abc import Callable
+from typing import Any
 
 import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from .dds import use_loopback_dds
+from .params import CallbackLoad, LogThrottle, ParameterError, ParamSpec, merge_parameters
+
+__all__ = [
+    "SPIN_POLL_PERIOD",
+    "CallbackLoad",
+    "LogThrottle",
+    "ParamSpec",
+    "ParameterError",
+    "declare_specs",
+    "descriptor_for",
+    "integers_as_doubles",
+    "merge_parameters",
+    "parameter_changes",
+    "parameter_value",
+    "run_node",
+    "take_pending",
+    "use_loopback_dds",
+]
+
+# ============================================================================ parameters
+_PARAM_TYPES = {
+    "bool": Parameter.Type.BOOL,
+    "integer": Parameter.Type.INTEGER,
+    "double": Parameter.Type.DOUBLE,
+    "string": Parameter.Type.STRING,
+    "double_array": Parameter.Type.DOUBLE_ARRAY,
+    "string_array": Parameter.Type.STRING_ARRAY,
+}
+
+
+def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
+    """ParameterDescriptor of a :class:`ParamSpec` (description, range, read-only)."""
+    desc = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    if spec.low is not None and spec.high is not None:
+        if spec.type_name == "double":
+            desc.floating_point_range = [
+                FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)
+            ]
+        elif spec.type_name == "integer":
+            desc.integer_range = [
+                IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)
+            ]
+    return desc
+
+
+def declare_specs(node: Node, specs: list[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec on ``node`` (YAML overrides apply) and return the values by name.
+
+    A spec without a default is declared by type only; its value is None until set.
+    """
+    for spec in specs:
+        desc = descriptor_for(spec)
+        if spec.default is None:
+            node.declare_parameter(spec.name, _PARAM_TYPES[spec.type_name], desc)
+        else:
+            node.declare_parameter(spec.name, spec.default, desc)
+    return {spec.name: parameter_value(node, spec.name) for spec in specs}
+
+
+def parameter_value(node: Node, name: str):
+    """A declared parameter's value, None if it has no value yet; arrays as lists."""
+    try:
+        value = node.get_parameter(name).value
+    except ParameterUninitializedException:
+        return None
+    if value is not None and not isinstance(value, (str, bytes, bool, int, float)):
+        value = list(value)
+    return value
+
+
+def parameter_changes(params: list[Parameter], names) -> dict[str, Any]:
+    """The new values of those ``params`` (of a set-parameters callback) named in ``names``,
+    by name; arrays as lists, as :func:`parameter_value` gives them."""
+    changes = {}
+    for p in params:
+        if p.name in names:
+            v = p.value
+            changes[p.name] = (v if v is None or isinstance(v, (str, bytes, bool, int, float))
+                               else list(v))
+    return changes
+
+
+def integers_as_doubles(specs: list[ParamSpec]):
+    """A pre-set-parameters callback that turns integers given for double parameters into
+    doubles, so ``ros2 param set /tpik gain 5`` works like ``gain 5.0`` (YAML files still
+    need the decimal point: declaration does not go through this callback)."""
+    doubles = {s.name for s in specs if s.type_name == "double"}
+    double_arrays = {s.name for s in specs if s.type_name == "double_array"}
+
+    def callback(params: list[Parameter]) -> list[Parameter]:
+        out = []
+        for p in params:
+            if p.name in doubles and p.type_ == Parameter.Type.INTEGER:
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            elif p.name in double_arrays and p.type_ == Parameter.Type.INTEGER_ARRAY:
+                p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+            out.append(p)
+        return out
+
+    return callback
+
+
+# ============================================================================ main
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 #: Longest time [s] the spin loop waits before it looks at the shutdown request again. A node

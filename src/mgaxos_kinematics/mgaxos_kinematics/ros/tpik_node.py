@@ -1,6 +1,6 @@
 """ROS 2 node ``tpik`` (control computer, Fig. 8): task commands in, joint velocities out.
 
-A thin rclpy adapter over :class:`mgaxos_kinematics.node_logic.TpikCore`; all decisions
+A thin rclpy adapter over :class:`mgaxos_kinematics.control.TpikCore`; all decisions
 (validation, hold, stop, parameter checks) are made there and unit-tested without ROS.
 
 Interfaces (names relative to the node's namespace, all remappable):
@@ -26,7 +26,7 @@ command was received, the last one is older than ``command_timeout``, the joint 
 older than ``joint_state_timeout``, the node is stopped, or anything goes wrong. Every vector
 is checked (finite, within the velocity limits) right before it is published.
 
-Parameters: see :func:`mgaxos_kinematics.node_logic.tpik_param_specs` (defaults from dh.py,
+Parameters: see :func:`mgaxos_kinematics.control.settings.tpik_param_specs` (defaults from dh.py,
 limits.py and TpikConfig; deployment choices in config/tpik.yaml). ``ros2 param set`` of any of
 them is validated as a whole new set and applied atomically, or rejected with a reason.
 """
@@ -34,15 +34,8 @@ them is validated as a whole new set and applied atomically, or rejected with a 
 from __future__ import annotations
 
 import time
-from typing import Any
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
-from rclpy.exceptions import ParameterUninitializedException
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -51,23 +44,28 @@ from std_srvs.srv import Trigger
 
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
 
-from .dh import JOINT_NAMES, N_JOINTS
-from .node_logic import (
+from ..control import (
     BASE_FRAME_ID,
     STATE_NAMES,
-    CallbackLoad,
     CommandRejected,
-    LogThrottle,
-    ParameterError,
-    ParamSpec,
     TpikCore,
     build_tpik_settings,
-    merge_parameters,
     safe_velocities,
     status_fields,
     tpik_param_specs,
 )
-from .ros_main import run_node, take_pending
+from ..dh import JOINT_NAMES, N_JOINTS
+from .node_tools import (
+    CallbackLoad,
+    LogThrottle,
+    ParameterError,
+    declare_specs,
+    integers_as_doubles,
+    merge_parameters,
+    parameter_changes,
+    run_node,
+    take_pending,
+)
 
 #: Queue depth of the task command subscription. Every callback empties the queue (see
 #: ``_on_command``), so depth costs no latency; it only decides how long this process may be
@@ -78,88 +76,6 @@ JOINT_STATE_QUEUE_DEPTH = 10
 #: Most messages one callback takes from its queue before it lets the executor run the
 #: control timer (a bound on how long one input can hold the loop: ~2000 x ~50 us = 0.1 s).
 MAX_TAKE_PER_CALLBACK = 2000
-
-_PARAM_TYPES = {
-    "bool": Parameter.Type.BOOL,
-    "integer": Parameter.Type.INTEGER,
-    "double": Parameter.Type.DOUBLE,
-    "string": Parameter.Type.STRING,
-    "double_array": Parameter.Type.DOUBLE_ARRAY,
-    "string_array": Parameter.Type.STRING_ARRAY,
-}
-
-
-def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
-    """ParameterDescriptor of a :class:`ParamSpec` (description, range, read-only)."""
-    desc = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if spec.low is not None and spec.high is not None:
-        if spec.type_name == "double":
-            desc.floating_point_range = [
-                FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)
-            ]
-        elif spec.type_name == "integer":
-            desc.integer_range = [
-                IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)
-            ]
-    return desc
-
-
-def declare_specs(node: Node, specs: list[ParamSpec]) -> dict[str, Any]:
-    """Declare every spec on ``node`` (YAML overrides apply) and return the values by name.
-
-    A spec without a default is declared by type only; its value is None until set.
-    """
-    for spec in specs:
-        desc = descriptor_for(spec)
-        if spec.default is None:
-            node.declare_parameter(spec.name, _PARAM_TYPES[spec.type_name], desc)
-        else:
-            node.declare_parameter(spec.name, spec.default, desc)
-    return {spec.name: parameter_value(node, spec.name) for spec in specs}
-
-
-def parameter_value(node: Node, name: str):
-    """A declared parameter's value, None if it has no value yet; arrays as lists."""
-    try:
-        value = node.get_parameter(name).value
-    except ParameterUninitializedException:
-        return None
-    if value is not None and not isinstance(value, (str, bytes, bool, int, float)):
-        value = list(value)
-    return value
-
-
-def parameter_changes(params: list[Parameter], names) -> dict[str, Any]:
-    """The new values of those ``params`` (of a set-parameters callback) named in ``names``,
-    by name; arrays as lists, as :func:`parameter_value` gives them."""
-    changes = {}
-    for p in params:
-        if p.name in names:
-            v = p.value
-            changes[p.name] = (v if v is None or isinstance(v, (str, bytes, bool, int, float))
-                               else list(v))
-    return changes
-
-
-def integers_as_doubles(specs: list[ParamSpec]):
-    """A pre-set-parameters callback that turns integers given for double parameters into
-    doubles, so ``ros2 param set /tpik gain 5`` works like ``gain 5.0`` (YAML files still
-    need the decimal point: declaration does not go through this callback)."""
-    doubles = {s.name for s in specs if s.type_name == "double"}
-    double_arrays = {s.name for s in specs if s.type_name == "double_array"}
-
-    def callback(params: list[Parameter]) -> list[Parameter]:
-        out = []
-        for p in params:
-            if p.name in doubles and p.type_ == Parameter.Type.INTEGER:
-                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-            elif p.name in double_arrays and p.type_ == Parameter.Type.INTEGER_ARRAY:
-                p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
-            out.append(p)
-        return out
-
-    return callback
-
 
 def velocity_message(velocities) -> Float64MultiArray:
     """Float64MultiArray of 8 joint velocities [rad/s] in JOINT_NAMES order."""
@@ -340,5 +256,4 @@ def _on_exit(node: TpikNode) -> None:
 if __name__ == "__main__":
     main()
 
-__all__ = ["JOINT_NAMES", "TpikNode", "declare_specs", "descriptor_for", "integers_as_doubles",
-           "main", "parameter_changes", "parameter_value", "velocity_message"]
+__all__ = ["JOINT_NAMES", "TpikNode", "main", "velocity_message"]

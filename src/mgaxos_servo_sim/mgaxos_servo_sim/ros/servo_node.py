@@ -52,11 +52,17 @@ from std_srvs.srv import Trigger
 
 from mgaxos_kinematics.dh import HOME_POSE, JOINT_NAMES
 from mgaxos_kinematics.limits import JointLimits
-from mgaxos_kinematics.node_logic import LogThrottle, ParameterError, ParamSpec, merge_parameters
-from mgaxos_kinematics.ros_main import run_node
-from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles, parameter_changes
-
-from .servo import ServoConfig, ServoSimulator
+from mgaxos_kinematics.ros.node_tools import (
+    LogThrottle,
+    ParameterError,
+    ParamSpec,
+    declare_specs,
+    integers_as_doubles,
+    merge_parameters,
+    parameter_changes,
+    run_node,
+)
+from mgaxos_servo_sim.servo import ServoConfig, ServoSimulator
 
 #: Longest wall-clock gap the simulator is advanced over in one go [s]: after a longer stall
 #: of this process (debugger, suspend) the simulated arm does not jump.

@@ -42,20 +42,16 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.dh import JOINT_NAMES
-from mgaxos_kinematics.node_logic import (
+from mgaxos_kinematics.control import (
     BASE_FRAME_ID,
     CommandRejected,
-    LogThrottle,
-    ParameterError,
     command_to_targets,
     joint_state_to_configuration,
 )
-from mgaxos_kinematics.ros_main import run_node
-from mgaxos_kinematics.tpik_node import declare_specs
+from mgaxos_kinematics.dh import JOINT_NAMES
+from mgaxos_kinematics.ros.node_tools import LogThrottle, ParameterError, declare_specs, run_node
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
-
-from .console_logic import (
+from mgaxos_trajectory.console_logic import (
     Action,
     ConsoleLogic,
     arm_json,
@@ -66,7 +62,7 @@ from .console_logic import (
     json_safe,
     status_json,
 )
-from .console_server import ConsoleServer, find_three_dir, find_web_dir
+from mgaxos_trajectory.console_server import ConsoleServer, find_three_dir, find_web_dir
 
 SERVICES = {
     "tpik_stop": "tpik/stop",

@@ -41,18 +41,18 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Float64
 
-from mgaxos_kinematics.node_logic import (
-    CommandRejected,
+from mgaxos_kinematics.control import CommandRejected, joint_state_to_configuration
+from mgaxos_kinematics.ros.node_tools import (
     LogThrottle,
     ParameterError,
-    joint_state_to_configuration,
+    declare_specs,
+    integers_as_doubles,
     merge_parameters,
+    parameter_changes,
+    run_node,
 )
-from mgaxos_kinematics.ros_main import run_node
-from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles, parameter_changes
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
-
-from .teleop_logic import (
+from mgaxos_trajectory.teleop_logic import (
     TeleopLogic,
     build_teleop_settings,
     checked_command,

@@ -48,6 +48,12 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from mgaxos_kinematics import so3
+from mgaxos_kinematics.control import (
+    BASE_FRAME_ID,
+    CommandRejected,
+    command_to_targets,
+    joint_state_to_configuration,
+)
 from mgaxos_kinematics.dh import (
     JOINT_NAMES,
     LENGTH_RANGES,
@@ -56,25 +62,28 @@ from mgaxos_kinematics.dh import (
     LinkLengths,
 )
 from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.node_logic import (
-    BASE_FRAME_ID,
-    CommandRejected,
+from mgaxos_kinematics.ros.node_tools import (
     LogThrottle,
     ParameterError,
     ParamSpec,
-    command_to_targets,
-    joint_state_to_configuration,
+    declare_specs,
+    integers_as_doubles,
     merge_parameters,
+    parameter_changes,
+    run_node,
 )
-from mgaxos_kinematics.ros_main import run_node
 from mgaxos_kinematics.tasks import InvalidTargets, TaskTargets
-from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles, parameter_changes
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
-
-from . import goal_logic
-from .goal_logic import ControlLink, GeneratorLogic, plan_goal, targets_to_command, task_errors
-from .primitives import TrajectoryError
-from .scenario import ScenarioError, load_scenario
+from mgaxos_trajectory import goal_logic
+from mgaxos_trajectory.goal_logic import (
+    ControlLink,
+    GeneratorLogic,
+    plan_goal,
+    targets_to_command,
+    task_errors,
+)
+from mgaxos_trajectory.primitives import TrajectoryError
+from mgaxos_trajectory.scenario import ScenarioError, load_scenario
 
 GOAL_PARAMS = ("goal.scapula", "goal.handle_position", "goal.handle_orientation", "goal.sew_angle")
 

@@ -1,6 +1,6 @@
 """The eyes and hands of the two-host test (issue 11) on one host: a probe process.
 
-    python3 -m mgaxos_trajectory.two_hosts probe --name cmd_probe
+    python3 -m mgaxos_trajectory.ros.two_hosts probe --name cmd_probe
 
 Started by src/mgaxos_trajectory/test/test_two_hosts.py inside one of the test's network
 namespaces (``ip netns exec mgaxos_cmd ...``) or, for the loopback reference, in this host's
@@ -52,8 +52,7 @@ from typing import Any
 import numpy as np
 
 from mgaxos_kinematics.dh import READY_POSE
-
-from .node_campaign import (
+from mgaxos_trajectory.node_campaign import (
     VelocityRecord,
     _circle,
     _paper_model,
@@ -373,7 +372,7 @@ def _serve(probe: Probe, inp, out) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python3 -m mgaxos_trajectory.two_hosts",
+    ap = argparse.ArgumentParser(prog="python3 -m mgaxos_trajectory.ros.two_hosts",
                                  description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("probe", help="record and act on one host; requests on stdin")
