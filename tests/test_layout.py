@@ -1,0 +1,184 @@
+"""The layout of ``src/`` (issue 14): where the ROS glue lives, checked by scanning imports.
+
+Every Python file of the packages (``src/<distribution>/<package>/**.py``; not the launch
+files, setup.py or the launch tests) is parsed with :mod:`ast`, imports inside functions
+included, so no rclpy is needed here. The rules:
+
+(a) every import of rclpy, launch or a ROS message package is in a module under a ``ros/``
+    directory (the package's ROS adapters);
+(b) no node module (``*_node.py``) imports another node module;
+(c) every node module imports its helpers from :mod:`mgaxos_kinematics.ros.node_tools`;
+(d) a module outside ``ros/`` imports from a ``ros`` subpackage only the rclpy-free modules
+    named in :data:`IMPORTABLE_FROM_OUTSIDE_ROS`, each with the reason. The console-script
+    launchers (``_entry.py``) reach their node module by name at run time
+    (``importlib.import_module``), which is why they run without ROS; they have no import
+    statement of a ``ros`` module to allow.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+#: Top-level names of rclpy, launch and the ROS message packages.
+ROS_PACKAGES = frozenset({
+    "rclpy", "launch", "launch_ros", "launch_testing", "mgaxos_msgs", "sensor_msgs",
+    "std_msgs", "geometry_msgs", "std_srvs", "rcl_interfaces", "builtin_interfaces",
+})
+
+#: node_campaign.py drives real nodes with rclpy from outside ros/ until the campaigns are
+#: split into their own subpackage (issue 14, another branch). Delete at that merge.
+KNOWN_UNTIL_CAMPAIGN_SPLIT = {"mgaxos_trajectory/node_campaign.py"}
+
+#: The one module every node imports its helpers from.
+NODE_TOOLS = "mgaxos_kinematics.ros.node_tools"
+
+#: Modules of a ``ros`` subpackage that rclpy-free code may import, and why.
+IMPORTABLE_FROM_OUTSIDE_ROS = {
+    "mgaxos_kinematics.ros.params": (
+        "ParamSpec / merge_parameters / ParameterError are the parameter contract: the nodes' "
+        "rclpy-free logic (control.settings, goal, teleop and console logic) declares and "
+        "validates its parameters with them, so that it is tested without ROS"),
+    "mgaxos_kinematics.ros.dds": (
+        "the DDS environments are plain os.environ work; goal_logic, which finds the config "
+        "directory, hands the loopback one to the launch files and the campaigns"),
+}
+
+ROS_INIT = ('"""ROS 2 adapters of this package: the only modules that import rclpy or ROS '
+            'message packages."""\n')
+
+
+def _package_dirs() -> list[Path]:
+    """``src/<distribution>/<package>`` for every distribution with a Python package."""
+    return sorted(p.parent for p in SRC.glob("*/*/__init__.py"))
+
+
+def _files() -> dict[str, Path]:
+    """``<package>/<sub>/<file>.py`` -> path, for every source file of the packages."""
+    out = {}
+    for pkg in _package_dirs():
+        for path in sorted(pkg.rglob("*.py")):
+            out[path.relative_to(pkg.parent).as_posix()] = path
+    return out
+
+
+FILES = _files()
+
+
+def _module_name(rel: str) -> str:
+    parts = rel[:-3].split("/")
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {_module_name(rel): rel for rel in FILES}
+
+
+@functools.cache
+def _imports(rel: str) -> tuple[tuple[int, str, str], ...]:
+    """(line, module imported, source text) of every import in the file, relative imports
+    resolved; ``from X import Y`` gives ``X.Y`` when that is a module of ours, else ``X``
+    (once per module: ``from rclpy.qos import A, B`` is one entry)."""
+    source = FILES[rel].read_text()
+    here = _module_name(rel).split(".")
+    package = here if rel.endswith("__init__.py") else here[:-1]
+    out = []
+    for node in ast.walk(ast.parse(source, filename=rel)):
+        if not isinstance(node, (ast.Import, ast.ImportFrom)):
+            continue
+        text = " ".join(ast.get_source_segment(source, node).split())
+        if isinstance(node, ast.Import):
+            out.extend((node.lineno, a.name, text) for a in node.names)
+        else:
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module
+            for a in node.names:
+                sub = f"{module}.{a.name}"
+                out.append((node.lineno, sub if sub in MODULES else module, text))
+    return tuple(dict.fromkeys(out))
+
+
+def _in_ros(rel: str) -> bool:
+    return "ros" in rel.split("/")[:-1]
+
+
+def _is_ros_module(module: str) -> bool:
+    return "ros" in module.split(".")[1:]
+
+
+NODE_FILES = sorted(rel for rel in FILES if rel.endswith("_node.py"))
+
+
+def test_the_scan_sees_the_packages_and_the_five_nodes():
+    assert {p.name for p in _package_dirs()} >= {
+        "mgaxos_kinematics", "mgaxos_servo_sim", "mgaxos_trajectory"}
+    assert {Path(rel).stem for rel in NODE_FILES} >= {
+        "tpik_node", "servo_node", "trajectory_node", "teleop_node", "console_node"}
+
+
+@pytest.mark.parametrize("rel", sorted(FILES))
+def test_ros_imports_only_under_ros(rel):
+    """(a) rclpy, launch and ROS message packages are imported only in ``ros/`` modules."""
+    if _in_ros(rel) or rel in KNOWN_UNTIL_CAMPAIGN_SPLIT:
+        return
+    bad = [f"{rel}:{line}: {text}" for line, module, text in _imports(rel)
+           if module.split(".")[0] in ROS_PACKAGES]
+    assert not bad, "ROS import outside a ros/ directory:\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize("rel", sorted(KNOWN_UNTIL_CAMPAIGN_SPLIT))
+def test_known_exception_is_not_stale(rel):
+    """The allow-list entry goes as soon as its file is gone or no longer imports ROS."""
+    assert rel in FILES, f"{rel} is gone: delete it from KNOWN_UNTIL_CAMPAIGN_SPLIT"
+    assert any(m.split(".")[0] in ROS_PACKAGES for _, m, _ in _imports(rel)), (
+        f"{rel} imports no ROS package any more: delete it from KNOWN_UNTIL_CAMPAIGN_SPLIT")
+
+
+@pytest.mark.parametrize("rel", NODE_FILES)
+def test_a_node_imports_no_other_node(rel):
+    """(b) no node module imports another node's module."""
+    bad = [f"{rel}:{line}: {text}" for line, module, text in _imports(rel)
+           if module.split(".")[-1].endswith("_node") and module != _module_name(rel)]
+    assert not bad, "node module imports another node module:\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize("rel", NODE_FILES)
+def test_every_node_imports_node_tools(rel):
+    """(c) the shared node helpers come from one module."""
+    assert any(m == NODE_TOOLS for _, m, _ in _imports(rel)), (
+        f"{rel} does not import its helpers from {NODE_TOOLS}")
+
+
+@pytest.mark.parametrize("rel", sorted(r for r in FILES if not _in_ros(r)))
+def test_outside_ros_imports_only_the_rclpy_free_ros_modules(rel):
+    """(d) code outside ``ros/`` imports no ROS adapter (see IMPORTABLE_FROM_OUTSIDE_ROS)."""
+    bad = [f"{rel}:{line}: {text}" for line, module, text in _imports(rel)
+           if _is_ros_module(module) and module not in IMPORTABLE_FROM_OUTSIDE_ROS]
+    assert not bad, ("module outside ros/ imports a ROS adapter (only "
+                     f"{sorted(IMPORTABLE_FROM_OUTSIDE_ROS)} may be):\n" + "\n".join(bad))
+
+
+@pytest.mark.parametrize("module", sorted(IMPORTABLE_FROM_OUTSIDE_ROS))
+def test_importable_ros_modules_are_rclpy_free(module):
+    """What (d) allows must stay importable without ROS: no ROS import, nor one of an
+    adapter of ours."""
+    assert module in MODULES, f"{module} does not exist: update IMPORTABLE_FROM_OUTSIDE_ROS"
+    rel = MODULES[module]
+    bad = [f"{rel}:{line}: {text}" for line, m, text in _imports(rel)
+           if m.split(".")[0] in ROS_PACKAGES
+           or (_is_ros_module(m) and m not in IMPORTABLE_FROM_OUTSIDE_ROS)]
+    assert not bad, f"{module} must stay rclpy-free:\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize("pkg", _package_dirs(), ids=lambda p: p.name)
+def test_ros_subpackage_init_is_the_agreed_line(pkg):
+    init = pkg / "ros" / "__init__.py"
+    if init.exists():
+        assert init.read_text() == ROS_INIT, f"{init.relative_to(SRC)}: not the agreed one line"
