@@ -76,7 +76,6 @@ MAX_ANGULAR_RATE = 2.0 * math.pi  # rad/s, handle, scapula and SEW rates
 #: or a command that was held up that long. The clocks of a two-machine split must agree to
 #: better than this (NTP / chrony).
 MAX_STAMP_LEAD = 1.0
-#: Fraction of ``stamp_skew_tolerance`` from which a tracked command's skew is named in the
 
 #: Relative slack of the last check of a velocity against its limit (rounding of the scaling).
 _VELOCITY_CHECK_SLACK = 1e-9

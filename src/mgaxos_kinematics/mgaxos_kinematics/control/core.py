@@ -74,6 +74,7 @@ STATE_NAMES = {
     STATE_ERROR: "ERROR",
 }
 
+#: Fraction of ``stamp_skew_tolerance`` from which a tracked command's skew is named in the
 #: status message (a warning: the clocks are drifting apart).
 SKEW_WARNING_FRACTION = 0.5
 
