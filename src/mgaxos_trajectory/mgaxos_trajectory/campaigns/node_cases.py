@@ -14,18 +14,17 @@ from typing import Any
 
 import numpy as np
 
+from mgaxos_kinematics.control import (
+    BASE_FRAME_ID,
+    CommandRejected,
+    build_tpik_settings,
+    command_to_targets,
+    tpik_param_specs,
+)
 from mgaxos_kinematics.dh import JOINT_NAMES, LinkLengths
 from mgaxos_kinematics.limits import JointLimits
 from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.node_logic import (
-    BASE_FRAME_ID,
-    CommandRejected,
-    ParameterError,
-    build_tpik_settings,
-    command_to_targets,
-    merge_parameters,
-    tpik_param_specs,
-)
+from mgaxos_kinematics.ros.params import ParameterError, merge_parameters
 
 
 def blank_command() -> SimpleNamespace:

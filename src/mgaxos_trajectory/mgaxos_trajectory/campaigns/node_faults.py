@@ -11,7 +11,7 @@ from collections import Counter
 
 import numpy as np
 
-from mgaxos_kinematics.node_logic import BASE_FRAME_ID
+from mgaxos_kinematics.control import BASE_FRAME_ID
 
 from .node_cases import (
     HOSTILE_CATEGORIES,

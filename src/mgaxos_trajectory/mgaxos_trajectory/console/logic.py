@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.node_logic import BASE_FRAME_ID
+from mgaxos_kinematics.control import BASE_FRAME_ID
 
 from .access import token_ok
 from .protocol import Request

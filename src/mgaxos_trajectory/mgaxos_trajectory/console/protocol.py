@@ -19,11 +19,7 @@ from typing import Any
 import numpy as np
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.node_logic import (
-    BASE_FRAME_ID,
-    MAX_TARGET_DISTANCE,
-    STATE_NAMES,
-)
+from mgaxos_kinematics.control import BASE_FRAME_ID, MAX_TARGET_DISTANCE, STATE_NAMES
 from mgaxos_kinematics.urdf import HANDLE_LINK
 
 __all__ = [

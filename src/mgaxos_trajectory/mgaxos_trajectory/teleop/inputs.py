@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mgaxos_kinematics.node_logic import (
+from mgaxos_kinematics.control import (
     BASE_FRAME_ID,
     MAX_ANGULAR_RATE,
     MAX_LINEAR_RATE,

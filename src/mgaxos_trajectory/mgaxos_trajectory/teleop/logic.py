@@ -49,14 +49,14 @@ from types import SimpleNamespace
 import numpy as np
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.node_logic import (
+from mgaxos_kinematics.control import (
     BASE_FRAME_ID,
     MAX_TARGET_DISTANCE,
     STATUS_TASK_NAMES,
     ValidatedCommand,
     command_to_targets,
 )
+from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
 
 from .. import rhythm as rhythm_module

@@ -17,17 +17,15 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from mgaxos_kinematics.dh import LENGTH_RANGES, LinkLengthError, LinkLengths
-from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.node_logic import (
+from mgaxos_kinematics.control import (
     BASE_FRAME_ID,
     MAX_ANGULAR_RATE,
     MAX_LINEAR_RATE,
     STATUS_TASK_NAMES,
-    ParameterError,
-    ParamSpec,
-    merge_parameters,
 )
+from mgaxos_kinematics.dh import LENGTH_RANGES, LinkLengthError, LinkLengths
+from mgaxos_kinematics.model import ExoskeletonModel
+from mgaxos_kinematics.ros.params import ParameterError, ParamSpec, merge_parameters
 from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_kinematics.urdf import HANDLE_LINK
 

@@ -1,9 +1,9 @@
 """ROS 2 node ``console`` (command computer, Fig. 8): the operator console in the browser.
 
-An rclpy node with an aiohttp web server in-process (:mod:`.console_server`, its own thread);
-every decision is made by :class:`.console_logic.ConsoleLogic` (no ROS, unit-tested). The page
-(docs/console.md) shows the arm in 3D, the TPIK status, and offers jog, goal, Stop / Resume and
-the scenario player. Interfaces (relative names, remappable):
+An rclpy node with an aiohttp web server in-process (:mod:`mgaxos_trajectory.console.server`,
+its own thread); every decision is made by :class:`mgaxos_trajectory.console.logic.ConsoleLogic`
+(no ROS, unit-tested). The page (docs/console.md) shows the arm in 3D, the TPIK status, and
+offers jog, goal, Stop / Resume and the scenario player. Interfaces (relative names, remappable):
 
 ==========================================  =====================================================
 ``joint_states`` (sub)                      sensor_msgs/JointState: drawn with the model's FK
@@ -42,31 +42,28 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.dh import JOINT_NAMES
-from mgaxos_kinematics.node_logic import (
+from mgaxos_kinematics.control import (
     BASE_FRAME_ID,
     CommandRejected,
-    LogThrottle,
-    ParameterError,
     command_to_targets,
     joint_state_to_configuration,
 )
-from mgaxos_kinematics.ros_main import run_node
-from mgaxos_kinematics.tpik_node import declare_specs
+from mgaxos_kinematics.dh import JOINT_NAMES
+from mgaxos_kinematics.ros.node_tools import LogThrottle, ParameterError, declare_specs, run_node
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
-
-from .console_logic import (
-    Action,
-    ConsoleLogic,
+from mgaxos_trajectory.console.logic import Action, ConsoleLogic
+from mgaxos_trajectory.console.protocol import (
     arm_json,
-    build_console_settings,
     command_targets_json,
-    console_param_specs,
-    console_url,
     json_safe,
     status_json,
 )
-from .console_server import ConsoleServer, find_three_dir, find_web_dir
+from mgaxos_trajectory.console.server import ConsoleServer, find_three_dir, find_web_dir
+from mgaxos_trajectory.console.settings import (
+    build_console_settings,
+    console_param_specs,
+    console_url,
+)
 
 SERVICES = {
     "tpik_stop": "tpik/stop",

@@ -1,6 +1,6 @@
 """ROS 2 node ``teleop`` (command computer, Fig. 8): hand controllers in, task commands out.
 
-A thin rclpy adapter over :class:`mgaxos_trajectory.teleop_logic.TeleopLogic`; every decision
+A thin rclpy adapter over :class:`mgaxos_trajectory.teleop.logic.TeleopLogic`; every decision
 (validation, speed limits, integration, anti-windup, timeouts) is made there and tested
 without ROS (tests/test_teleop.py). Interfaces (relative names, all remappable):
 
@@ -26,7 +26,7 @@ Nothing is published before the first joint state. A refused input (NaN/inf, abs
 wrong frame, Joy arrays too short for the mapping) gives a throttled warning naming the topic
 and the field, and drops that input; every outgoing command is checked with the TPIK node's
 own validation first. On shutdown one last command freezes the targets at the measured pose.
-Parameters: :func:`mgaxos_trajectory.teleop_logic.teleop_param_specs` (config/teleop.yaml,
+Parameters: :func:`mgaxos_trajectory.teleop.settings.teleop_param_specs` (config/teleop.yaml,
 config/joy_xbox.yaml); a runtime change is validated as a whole set and applied atomically.
 """
 
@@ -41,23 +41,19 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Float64
 
-from mgaxos_kinematics.node_logic import (
-    CommandRejected,
+from mgaxos_kinematics.control import CommandRejected, joint_state_to_configuration
+from mgaxos_kinematics.ros.node_tools import (
     LogThrottle,
     ParameterError,
-    joint_state_to_configuration,
+    declare_specs,
+    integers_as_doubles,
     merge_parameters,
+    parameter_changes,
+    run_node,
 )
-from mgaxos_kinematics.ros_main import run_node
-from mgaxos_kinematics.tpik_node import declare_specs, integers_as_doubles, parameter_changes
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
-
-from .teleop_logic import (
-    TeleopLogic,
-    build_teleop_settings,
-    checked_command,
-    teleop_param_specs,
-)
+from mgaxos_trajectory.teleop.logic import TeleopLogic, checked_command
+from mgaxos_trajectory.teleop.settings import build_teleop_settings, teleop_param_specs
 
 
 class TeleopNode(Node):
