@@ -292,22 +292,28 @@ class TestConsole(unittest.TestCase):
         FIGURES["gl_renderer"] = b.evaluate("window.mgaxosConsole.glRenderer")
         self.assertEqual(b.page_errors(), [])
 
+    def solved_view(self, what):
+        """(bars the page rendered, TPIK status) once both show a solved cycle. A status of a
+        hold has no manipulabilities (NaN, drawn as none) and no reconstruction flags: on a
+        loaded host the TPIK node may hold for a moment (stale joint states), so the page and
+        the node are compared on a cycle both show solved (waits up to 30 s)."""
+        seen = []
+
+        def solved():
+            st = self.status()
+            bars = self.browser.evaluate("window.mgaxosConsole.bars")
+            ok = (st.state == TpikStatus.STATE_TRACKING
+                  and all(math.isfinite(m) for m in st.manipulability)
+                  and all(x["value"] is not None for x in bars))
+            seen.append((bars, st) if ok else None)
+            return ok
+        self.wait(solved, 30.0, what)
+        return seen[-1]
+
     def test_2_bars_follow_tpik_status(self):
         b = self.browser
-
-        def solved():  # a status of a hold has no manipulabilities (NaN, drawn as none): on a
-            # loaded host the TPIK node may hold for a moment (stale joint states); compare
-            # the page with the node once both show a solved cycle
-            st = self.status()
-            bars = b.evaluate("window.mgaxosConsole.bars")
-            ok = (all(math.isfinite(m) for m in st.manipulability)
-                  and all(x["value"] is not None for x in bars))
-            return (bars, st) if ok else None
         time.sleep(0.5)
-        seen = []
-        self.wait(lambda: seen.append(solved()) or seen[-1] is not None, 30.0,
-                  "a solved status on the node and the page")
-        bars, st = seen[-1]
+        bars, st = self.solved_view("a solved status on the node and the page")
         self.assertEqual([x["task"] for x in bars], list(st.task_names))
         for x, m, bound, tr in zip(bars, st.manipulability, st.manipulability_bound,
                                    st.transition_bound, strict=True):
@@ -422,11 +428,11 @@ class TestConsole(unittest.TestCase):
         try:
             self.wait(at_bound, 40.0, "m2 at its bound")
             time.sleep(1.0)  # keep pushing into the boundary
-            st = self.status()
+            bars, st = self.solved_view("a solved status while pushing into the boundary")
             self.assertTrue(st.reconstructing[i2])
             self.assertGreater(st.manipulability[i2], 0.97 * bound)
             self.assertLess(st.manipulability[i2], 1.05 * bound)
-            bar = b.evaluate("window.mgaxosConsole.bars")[i2]  # what one frame rendered
+            bar = bars[i2]  # what one frame rendered
             self.assertTrue(bar["reconstructing"])
             self.assertLess(bar["value"], 1.05 * bound)
             # red exactly when at the bound (m <= 1.02 m_bar), amber in the transition band
