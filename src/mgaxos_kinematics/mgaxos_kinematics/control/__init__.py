@@ -1,7 +1,7 @@
 """The TPIK node's decisions, without rclpy: what a joint is told to do, and why.
 
 ``ros/tpik_node.py`` is a thin rclpy adapter over this subpackage; everything here is plain
-Python, unit-tested without ROS (tests/test_node_logic.py):
+Python, unit-tested without ROS (tests/test_control.py):
 
 * :mod:`.commands`: validation of the node's inputs (task commands, joint states; the other
   command senders check their commands with it too) and the last check of every velocity

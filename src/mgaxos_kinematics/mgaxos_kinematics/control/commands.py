@@ -1,6 +1,6 @@
 """What the TPIK node lets in and out: task commands, joint states, velocity vectors.
 
-Everything here is pure Python (no rclpy) and unit-tested in tests/test_node_logic.py:
+Everything here is pure Python (no rclpy) and unit-tested in tests/test_control.py:
 
 * :func:`command_to_targets`: validation and conversion of a duck-typed
   ``mgaxos_msgs/msg/TaskCommand``-like object into :class:`~mgaxos_kinematics.tasks.TaskTargets`;

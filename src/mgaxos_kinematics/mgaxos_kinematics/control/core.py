@@ -1,7 +1,7 @@
 """The TPIK node without ROS: :class:`TpikCore` and the status it publishes.
 
 ``tpik_node`` is a thin rclpy adapter over :class:`TpikCore`, unit-tested in
-tests/test_node_logic.py:
+tests/test_control.py:
 
 * the freshness gate (no command yet / command older than ``command_timeout`` / joint states
   older than ``joint_state_timeout`` -> hold, i.e. zero velocity), the stop latch, the solver

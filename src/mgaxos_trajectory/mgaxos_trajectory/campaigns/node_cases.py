@@ -245,7 +245,7 @@ def hostile_schedule(
 def expected_rejection(msg, previous_stamp_s: float | None, limits: JointLimits | None = None):
     """The field the tpik node's validation rejects ``msg`` for, or None if it accepts it.
 
-    This runs the node's own validation (``node_logic.command_to_targets``) with the previous
+    This runs the node's own validation (``control.command_to_targets``) with the previous
     accepted stamp, i.e. the throttle key of the node's rejection warning.
     """
     try:
@@ -325,7 +325,7 @@ def bad_parameter_requests(current: dict[str, Any], rng: random.Random, n: int):
     ``service`` ("set_parameters" or "set_parameters_atomically"), ``changes`` (name -> value,
     :data:`NOT_SET` for an undeclare attempt), ``what`` and ``good`` (the names of the valid
     changes mixed into it, usually none). Every request must be refused:
-    value-level ones are checked here with the node's own validation (node_logic); wrong
+    value-level ones are checked here with the node's own validation (control); wrong
     types, undeclaring a statically typed parameter and undeclared names are refused by rclpy.
     A third of the atomic ones mix good changes with a bad one (the set must change nothing).
     """

@@ -14,7 +14,7 @@ import numpy as np
 
 from mgaxos_kinematics.dh import JOINT_NAMES, N_JOINTS
 
-#: Relative slack of the velocity limit check (the tpik node's own, node_logic).
+#: Relative slack of the velocity limit check (the tpik node's own, mgaxos_kinematics.control).
 VELOCITY_SLACK = 1e-9
 #: Period of the tpik node's log throttle (LogThrottle(1.0) in tpik_node) [s].
 LOG_THROTTLE_PERIOD = 1.0

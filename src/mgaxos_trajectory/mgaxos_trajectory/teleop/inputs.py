@@ -5,7 +5,7 @@ gamepad (through the :class:`~.settings.JoyMapping`); each is a *channel* with t
 last received, and :meth:`TeleopInputs._inputs` sums the fresh ones in the base frame, clamped
 to the speed limits (direction kept).
 
-Refusals: NaN/inf, an absurd magnitude (above node_logic's ``MAX_LINEAR_RATE`` = 1 m/s or
+Refusals: NaN/inf, an absurd magnitude (above the TPIK node's ``MAX_LINEAR_RATE`` = 1 m/s or
 ``MAX_ANGULAR_RATE`` = 2 pi rad/s, the bounds of a valid TaskCommand's rates), a wrong frame
 id, a Joy message too short for the mapping or with a button value other than 0/1, raise
 :class:`InputRejected` naming the field; the channel is dropped, nothing reaches the targets.
