@@ -242,6 +242,26 @@ class TestConsole(unittest.TestCase):
     def replies(self):
         return self.browser.evaluate("window.mgaxosConsole.replies")
 
+    def click_until_replied(self, selector, reply, attempts=3, require_ok=True):
+        """Click ``selector`` until the console answers with ``reply`` (10 s per attempt).
+
+        On a loaded host a click can be lost before it becomes a request (the page busy
+        redrawing, its socket reconnecting); the console's reply shows it arrived. Sending the
+        same goal twice is harmless: the generator plans it again from where the arm is."""
+        def answered():  # a new reply (the page keeps the last 50, each with its request id)
+            return any((r["ok"] or not require_ok) and reply in r["message"]
+                       and r.get("id") not in seen for r in self.replies())
+        for _ in range(attempts):
+            seen = {r.get("id") for r in self.replies()}
+            self.browser.click(selector)
+            end = time.monotonic() + 10.0
+            while time.monotonic() < end and not answered():
+                time.sleep(0.05)
+            if answered():
+                return
+        self.fail(f"no reply '{reply}' to {attempts} clicks on {selector}; page replies: "
+                  f"{self.replies()[-5:]}")
+
     def jog_button(self, axis, sign, index=None):
         sel = f"button.jog[data-axis='{axis}'][data-sign='{sign}']"
         return sel + (f"[data-index='{index}']" if index is not None else "")
@@ -249,7 +269,7 @@ class TestConsole(unittest.TestCase):
     def setUp(self):
         # each case starts released and running, whatever the one before it left
         if self.status() is not None and self.status().state == TpikStatus.STATE_STOPPED:
-            self.browser.click("#resume")
+            self.click_until_replied("#resume", "/tpik/resume")
             self.wait(lambda: self.status().state != TpikStatus.STATE_STOPPED, 30.0, "resume")
 
     # -- tests ------------------------------------------------------------------------
@@ -406,7 +426,7 @@ class TestConsole(unittest.TestCase):
         self.wait(lambda: any("stopped" in r["message"] and not r["ok"]
                               for r in self.replies()), 30.0, "the jog refused")
         np.testing.assert_allclose(self.q(), q0, atol=1e-9)
-        b.click("#resume")
+        self.click_until_replied("#resume", "/tpik/resume")
         self.wait(lambda: self.status().state == TpikStatus.STATE_TRACKING, 30.0, "TRACKING")
         p0 = self.handle()
         self.hold_until(fwd, lambda: self.handle()[1] - p0[1] > 0.006, "motion after Resume",
@@ -460,7 +480,7 @@ class TestConsole(unittest.TestCase):
         goal = self.handle() + np.array([0.0, 0.03, -0.02])
         for k, v in zip("xyz", goal, strict=True):
             b.evaluate(f"document.getElementById('goal-{k}').value = {float(v):.4f}")
-        b.click("#goal-send")
+        self.click_until_replied("#goal-send", "goal sent to the trajectory generator")
         self.wait(lambda: np.linalg.norm(self.handle() - goal) < 0.002, 30.0, "the goal")
         self.assertEqual(b.evaluate("window.mgaxosConsole.lastState.source"), "generator")
         self.wait_at_rest()
@@ -472,9 +492,8 @@ class TestConsole(unittest.TestCase):
         self.assertGreater(d[0], 0.005, f"moved {d}")
         self.assertLess(np.linalg.norm(d[1:]), 0.3 * d[0], f"moved {d}: not from the goal")
         self.assertEqual(b.evaluate("window.mgaxosConsole.lastState.source"), "teleop")
-        b.click("#scenario-reset")
-        self.wait(lambda: any("/trajectory_generator/reset" in r["message"]
-                              for r in self.replies()), 30.0, "the reset reply")
+        self.click_until_replied("#scenario-reset", "/trajectory_generator/reset",
+                                 require_ok=False)
 
     def test_7_token_and_lost_pages(self):
         port = self.port

@@ -273,8 +273,12 @@ class HeadlessChromium:
         self.mouse("released", x, y)
 
     def click(self, selector: str) -> None:
-        self.press(selector)
-        self.release(selector)
+        """Press and release at one point, as a mouse does: a page that re-lays itself out
+        between the two (a status line added) must not turn the click into a drag."""
+        x, y = self.center(selector)
+        self.mouse("moved", x, y)
+        self.mouse("pressed", x, y)
+        self.mouse("released", x, y)
 
     def screenshot(self, path) -> Path:
         """Save a PNG of the page to ``path``."""
