@@ -215,7 +215,7 @@ class TestConsole(unittest.TestCase):
             with self.lock:
                 last = self.velocities[-10:]
             return len(last) == 10 and all(v < AT_REST for _, v in last)
-        self.wait(rest, 10.0, "the arm at rest")
+        self.wait(rest, 30.0, "the arm at rest")
 
     def hold(self, selector, seconds):
         b = self.browser
@@ -406,11 +406,19 @@ class TestConsole(unittest.TestCase):
         self.wait(lambda: stopped_at() is not None, 30.0, "the STOPPED status")
         t_stopped = stopped_at()
         time.sleep(1.0)  # the jog button is still held: the page keeps sending
+
+        def zeros_after_stop():
+            after = self.velocities_since(t_stopped)
+            return after, [i for i, (_, v) in enumerate(after) if v == 0.0]
+
+        # at least 20 commands from the first zero on, however slowly a loaded host delivers
+        # them (100 Hz: 0.2 s on a quiet one): the jog is still held all the while
+        self.wait(lambda: (lambda a, z: bool(z) and len(a) - z[0] > 20)(*zeros_after_stop()),
+                  60.0, "20 velocity commands after the STOPPED status")
         # The node publishes zero velocity, then the STOPPED status. Another topic may be
         # delivered out of order by one message at most; from the first zero on, every
         # velocity is zero while stopped.
-        after = self.velocities_since(t_stopped)
-        zeros = [i for i, (_, v) in enumerate(after) if v == 0.0]
+        after, zeros = zeros_after_stop()
         self.assertTrue(zeros, "no zero velocity after the STOPPED status")
         # (how many non-zero ones were still queued here is this host's figure: the node's
         # own stop latency is asserted by DDS source timestamps in test_faults_launch)
