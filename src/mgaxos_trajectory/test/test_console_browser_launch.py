@@ -223,11 +223,35 @@ class TestConsole(unittest.TestCase):
         time.sleep(seconds)
         b.release(selector)
 
+    def press_until_moving(self, selector, attempts=3):
+        """Press a jog button until the arm moves (10 s per attempt, then release and again).
+
+        On a loaded host a press can be lost before it becomes a jog (loop run 5 at 28b19e1:
+        no jog reached teleop in 40 s). The safe direction (nothing moves; the operator
+        presses again) is what the test does; every lost press is counted in FIGURES."""
+        b = self.browser
+        for _ in range(attempts):
+            t0 = time.monotonic()
+            b.press(selector)
+            end = t0 + 10.0
+            while time.monotonic() < end:
+                if any(v > MOVING for _, v in self.velocities_since(t0)):
+                    return
+                time.sleep(0.02)
+            held = b.evaluate(f"document.querySelector({json.dumps(selector)})"
+                              ".classList.contains('held')")
+            FIGURES.setdefault("lost_jog_presses", []).append(
+                {"selector": selector, "page_held": held,
+                 "connected": b.evaluate("window.mgaxosConsole.connected")})
+            b.release(selector)
+        self.fail(f"no motion after {attempts} presses of {selector}: "
+                  f"{FIGURES['lost_jog_presses'][-attempts:]}")
+
     def hold_until(self, selector, predicate, what, minimum=1.0, timeout=30.0):
         """Hold the button at least ``minimum`` s and until ``predicate()`` (a loaded host
         renders the page slowly: its jog repeats, and so the motion, come late)."""
         b = self.browser
-        b.press(selector)
+        self.press_until_moving(selector)
         time.sleep(minimum)
         try:
             self.wait(predicate, timeout, what)
@@ -391,8 +415,7 @@ class TestConsole(unittest.TestCase):
         b = self.browser
         fwd = self.jog_button("linear", 1, 1)  # back (+y), away from the boundary
         self.wait_at_rest()
-        b.press(fwd)
-        self.wait(lambda: self.last_velocity() > MOVING, 30.0, "motion")
+        self.press_until_moving(fwd)
         x, y = b.center("#stop")
         b.mouse("moved", x, y)
         t_click = time.monotonic()
@@ -452,7 +475,7 @@ class TestConsole(unittest.TestCase):
         def at_bound():
             st = self.status()
             return st.reconstructing[i2] and st.manipulability[i2] <= 1.02 * bound
-        b.press(fwd)
+        self.press_until_moving(fwd)
         try:
             self.wait(at_bound, 40.0, "m2 at its bound")
             time.sleep(1.0)  # keep pushing into the boundary

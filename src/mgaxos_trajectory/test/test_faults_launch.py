@@ -324,6 +324,10 @@ class TestFaults(unittest.TestCase):
             time.sleep(0.2)
             t_kill, t_kill_ns = self.kill("servo_sim")
             time.sleep(1.0)
+            # On a loaded host this test's own subscription may still be delivering the killed
+            # servo's last joint states: q_last is the last one once none has come for 0.5 s.
+            self.wait(lambda: time.monotonic() - self.joint_states[-1][0] > 0.5, 60.0,
+                      "the killed servo's last joint states")
             q_last = self.q()
             # by the publishers' stamps (the system clock), not by arrival here
             settled_ns = t_kill_ns + int((JS_TIMEOUT + 2 * PERIOD + MARGIN) * 1e9)
@@ -342,12 +346,15 @@ class TestFaults(unittest.TestCase):
                   f"{1e-6 * (first_zero - t_kill_ns):.1f} ms after SIGKILL (joint state "
                   f"timeout {JS_TIMEOUT * 1e3:.0f} ms)")
             # restart where the arm is (an encoder does not jump back to the start pose)
-            n0 = len(self.since("joint_states", 0.0))
+            t_restart_ns = time.time_ns()
+
+            def restarted():  # the new servo's joint states, by their stamps
+                with self.lock:
+                    return [j for j in self.joint_states if j[2] > t_restart_ns]
             self.start_servo(np.degrees(q_last))
-            self.wait(lambda: len(self.since("joint_states", 0.0)) > n0, 120.0, "servo back")
+            self.wait(lambda: restarted(), 120.0, "servo back")
             t_back = time.monotonic()
-            with self.lock:
-                q_first = self.joint_states[n0][1]
+            q_first = restarted()[0][1]
             np.testing.assert_allclose(q_first, q_last, atol=1e-6)
             self.wait(lambda: self.state() == TpikStatus.STATE_TRACKING, 10.0, "tracking again")
             self.wait(lambda: self.moving(t_back), 10.0, "motion again")
