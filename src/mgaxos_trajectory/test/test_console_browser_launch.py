@@ -210,11 +210,16 @@ class TestConsole(unittest.TestCase):
         return st.manipulability[list(st.task_names).index(task)]
 
     def wait_at_rest(self):
-        # teleop freezes its targets input_timeout after the release; the arm then settles
+        # teleop freezes its targets input_timeout after the release; the arm then settles.
+        # Ten small commands count only while the node tracks: a momentary hold on a loaded
+        # host (stale joint states) publishes zeros while the arm has still to settle.
         def rest():
             with self.lock:
                 last = self.velocities[-10:]
-            return len(last) == 10 and all(v < AT_REST for _, v in last)
+                if len(last) < 10 or not all(v < AT_REST for _, v in last):
+                    return False
+                window = [st.state for t, st in self.statuses if t >= last[0][0]]
+            return bool(window) and all(x == TpikStatus.STATE_TRACKING for x in window)
         self.wait(rest, 30.0, "the arm at rest")
 
     def hold(self, selector, seconds):
