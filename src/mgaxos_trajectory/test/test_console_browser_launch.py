@@ -341,7 +341,7 @@ class TestConsole(unittest.TestCase):
         FIGURES["gl_renderer"] = b.evaluate("window.mgaxosConsole.glRenderer")
         self.assertEqual(b.page_errors(), [])
 
-    def solved_view(self, what):
+    def solved_view(self, what, also=lambda st: True):
         """(bars the page rendered, TPIK status) once both show a solved cycle. A status of a
         hold has no manipulabilities (NaN, drawn as none) and no reconstruction flags: on a
         loaded host the TPIK node may hold for a moment (stale joint states), so the page and
@@ -353,7 +353,7 @@ class TestConsole(unittest.TestCase):
             bars = self.browser.evaluate("window.mgaxosConsole.bars")
             ok = (st.state == TpikStatus.STATE_TRACKING
                   and all(math.isfinite(m) for m in st.manipulability)
-                  and all(x["value"] is not None for x in bars))
+                  and all(x["value"] is not None for x in bars) and also(st))
             seen.append((bars, st) if ok else None)
             return ok
         self.wait(solved, 30.0, what)
@@ -483,8 +483,19 @@ class TestConsole(unittest.TestCase):
         self.press_until_moving(fwd)
         try:
             self.wait(at_bound, 40.0, "m2 at its bound")
+            t_bound = time.monotonic()
             time.sleep(1.0)  # keep pushing into the boundary
-            bars, st = self.solved_view("a solved status while pushing into the boundary")
+            # After a momentary hold on a loaded host (stale joint states) teleop re-anchors
+            # and one cycle may command no push: the page is compared with a cycle that
+            # reconstructs. The safety property is over every solved cycle of the push.
+            bars, st = self.solved_view("a reconstructing status while pushing",
+                                        also=lambda s: s.reconstructing[i2])
+            with self.lock:
+                pushed = [s.manipulability[i2] for t, s in self.statuses if t >= t_bound
+                          and s.state == TpikStatus.STATE_TRACKING]
+            # (0.9: stale joint states on a loaded host make the servo look lagging, which
+            # issue 12's campaign shows can dip 4 % below; pushed through, m2 would go to 0)
+            self.assertGreater(min(pushed), 0.9 * bound, "m2 pushed through its bound")
             self.assertTrue(st.reconstructing[i2])
             self.assertGreater(st.manipulability[i2], 0.97 * bound)
             self.assertLess(st.manipulability[i2], 1.05 * bound)
