@@ -24,7 +24,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import InvalidHandle, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -210,8 +210,6 @@ def take_pending(subscription, limit: int) -> list:
     ``take_message`` that the executor and ``rclpy.wait_for_message`` use). ``limit`` bounds
     the time one callback can hold the executor.
     """
-    from rclpy.exceptions import InvalidHandle
-
     taken = []
     try:
         with subscription.handle:
