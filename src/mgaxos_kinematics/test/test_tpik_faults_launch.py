@@ -311,11 +311,14 @@ class TestTpikHostileCommands(unittest.TestCase):
             time.sleep(0.02)
         rejected0 = self.last_status()[4]
         t0 = time.monotonic() + (start_ns - self.now_ns()) * 1e-9
-        for offset, _, msg in plan:
+        valid_sent = [t0]
+        for offset, kind, msg in plan:
             delay = t0 + offset - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             self.cmd_pub.publish(msg)
+            if kind is None:
+                valid_sent.append(time.monotonic())
         t1 = time.monotonic()
         achieved = len(plan) / (t1 - t0)
         self.stream(target, 0.2)
@@ -341,13 +344,23 @@ class TestTpikHostileCommands(unittest.TestCase):
         # asserted (the node campaign reports them); what must hold is the behaviour below
         self.assertTrue(alive, "tpik stopped publishing its status")
         self.assertGreater(len(sts), 10, "no status during the stream")
-        # the valid command stays in force on every status: no stale-command, no-command or
-        # error hold. A stale-joint-state hold is the node's fault only if this test's fake
-        # servo kept publishing: it is tolerated only where the servo thread itself (starved
-        # on a loaded host) left a gap longer than the node's 0.1 s timeout
+        # the valid command stays in force on every status: no no-command or error hold, and
+        # a stale hold only where this test itself stopped feeding the node. A stale-command
+        # hold is tolerated only where this test's publisher (starved on a loaded host) left
+        # more than 0.15 s between two valid commands: the node takes its queued inputs at
+        # the start of every cycle, so a stretch off the CPU of its own cannot cause one
+        send_gap = float(np.max(np.diff(valid_sent)))
+        stale_cmd = [s for s in sts if s[2] == TpikStatus.STATE_HOLD_STALE_COMMAND]
+        print(f"[hostile] longest gap between valid commands sent {send_gap * 1e3:.0f} ms; "
+              f"{len(stale_cmd)} stale-command holds")
+        if stale_cmd:
+            self.assertGreater(send_gap, 0.15, "the node let the valid command go stale")
         self.assertEqual([s[2] for s in sts if s[2] not in (
-            TpikStatus.STATE_TRACKING, TpikStatus.STATE_HOLD_STALE_JOINT_STATES)], [],
+            TpikStatus.STATE_TRACKING, TpikStatus.STATE_HOLD_STALE_JOINT_STATES,
+            TpikStatus.STATE_HOLD_STALE_COMMAND)], [],
             "the last valid command was not kept in force")
+        # A stale-joint-state hold likewise only where the fake servo thread left a gap longer
+        # than the node's 0.1 s timeout
         stale_js = [s for s in sts if s[2] == TpikStatus.STATE_HOLD_STALE_JOINT_STATES]
         gap = max((js_times[i + 1] - js_times[i] for i in range(len(js_times) - 1)),
                   default=math.inf)

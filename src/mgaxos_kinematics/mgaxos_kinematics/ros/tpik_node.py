@@ -164,11 +164,16 @@ class TpikNode(Node):
 
     # -- callbacks ---------------------------------------------------------------------
     def _on_command(self, msg: TaskCommand) -> None:
+        self._take_commands([msg])
+
+    def _take_commands(self, taken: list) -> None:
         # Every queued command is handled here, oldest first, not one per executor wait: under
         # a flood of malformed commands the one valid command among them must not be lost to
         # a full queue, and the timer and joint states must keep their turn.
         t0 = time.monotonic()
-        batch = [msg, *take_pending(self._command_sub, MAX_TAKE_PER_CALLBACK)]
+        batch = [*taken, *take_pending(self._command_sub, MAX_TAKE_PER_CALLBACK)]
+        if not batch:
+            return
         stamp_now = self.get_clock().now().nanoseconds * 1e-9
         for m in batch:
             self._handle_command(m, time.monotonic(), stamp_now)
@@ -185,8 +190,13 @@ class TpikNode(Node):
             )
 
     def _on_joint_state(self, msg: JointState) -> None:
+        self._take_joint_states([msg])
+
+    def _take_joint_states(self, taken: list) -> None:
         t0 = time.monotonic()
-        batch = [msg, *take_pending(self._joint_state_sub, MAX_TAKE_PER_CALLBACK)]
+        batch = [*taken, *take_pending(self._joint_state_sub, MAX_TAKE_PER_CALLBACK)]
+        if not batch:
+            return
         for m in reversed(batch):  # the newest valid one counts; older ones are superseded
             try:
                 self._core.on_joint_state(m.name, m.position, time.monotonic())
@@ -196,6 +206,12 @@ class TpikNode(Node):
         self._load.add("joint_states", len(batch), time.monotonic() - t0)
 
     def _on_timer(self) -> None:
+        # The executor runs a ready timer before ready subscriptions. After this process was
+        # kept off the CPU, the cycle must decide on the inputs that queued meanwhile, not
+        # hold on the older ones as stale: take them first (a take of an empty queue costs
+        # microseconds).
+        self._take_commands([])
+        self._take_joint_states([])
         t0 = time.monotonic()
         self._publish(self._core.tick(t0))
         self._load.add("control_cycle", 1, time.monotonic() - t0)
