@@ -284,27 +284,35 @@ class TestTpikHostileCommands(unittest.TestCase):
         self.assertLess(np.linalg.norm(target - self.handle()), 0.05 * err0)
 
     def test_2_hostile_stream_at_1khz(self):
-        rng = random.Random(6)
         target = self.target([0.0, -0.03, 0.02])
         decoy = self.target([0.05, 0.04, -0.05])
         self.stream(target, 0.5)
         reference_ns = self.now_ns()
         self.stream(target, 0.1)  # accepted, newer than reference_ns
         # build the stream first (stamps on its planned timeline), checked with the node's own
-        # validation: every hostile command must be rejected, every valid one accepted
-        start_ns = self.now_ns() + 500_000_000
-        plan, keys = [], set()
-        for i in range(1, int(STREAM_S * 1000) + 1):
-            t_ns = start_ns + i * 1_000_000
-            if i % 20 == 0:
-                plan.append((i * 1e-3, None, valid_command(t_ns, target)))
-                continue
-            kind = rng.choice(KINDS)
-            msg = hostile_command(kind, rng, t_ns, reference_ns, target, decoy)
-            with self.assertRaises(CommandRejected, msg=kind) as ctx:
-                command_to_targets(msg, LIMITS, previous_stamp=reference_ns * 1e-9)
-            keys.add(ctx.exception.field)
-            plan.append((i * 1e-3, kind, msg))
+        # validation: every hostile command must be rejected, every valid one accepted. A host
+        # too loaded to build it before its start builds it again with twice the lead, so
+        # that the stream starts on time and not with a burst of overdue messages
+        lead_ns = 500_000_000
+        while True:
+            rng = random.Random(6)
+            start_ns = self.now_ns() + lead_ns
+            plan, keys = [], set()
+            for i in range(1, int(STREAM_S * 1000) + 1):
+                t_ns = start_ns + i * 1_000_000
+                if i % 20 == 0:
+                    plan.append((i * 1e-3, None, valid_command(t_ns, target)))
+                    continue
+                kind = rng.choice(KINDS)
+                msg = hostile_command(kind, rng, t_ns, reference_ns, target, decoy)
+                with self.assertRaises(CommandRejected, msg=kind) as ctx:
+                    command_to_targets(msg, LIMITS, previous_stamp=reference_ns * 1e-9)
+                keys.add(ctx.exception.field)
+                plan.append((i * 1e-3, kind, msg))
+            if self.now_ns() < start_ns - 100_000_000:
+                break
+            lead_ns *= 2
+            self.stream(target, 0.1)  # the command in force, fresh again
         n_hostile = sum(1 for _, kind, _ in plan if kind is not None)
         while self.now_ns() < start_ns - 20_000_000:  # keep the valid command fresh meanwhile
             self.cmd_pub.publish(valid_command(self.now_ns(), target))
