@@ -1,19 +1,22 @@
-"""Optional compiled kernels for the single-configuration kinematics of the control loop.
+"""Optional compiled kernels of the control step (numba; numba 0.56 on Debian to current).
 
-numpy's fixed cost per call (about a microsecond here) makes the ~100 small array operations
-of forward kinematics, Jacobians and the Jacobian derivative cost ~150 us per control step.
-When numba is installed these scalar-loop kernels compute the same quantities in a few
-microseconds; without it (or with MGAXOS_NO_NUMBA=1) the model uses its numpy code, which is
-the reference these kernels are tested against (tests/test_model.py).
-
-The kernels mirror ExoskeletonModel.evaluate / jacobian_derivative / sew_terms exactly; see
-those for the formulas.
+The control step is 8x8 linear algebra: its cost is numpy's fixed cost per call (about a
+microsecond) times a few hundred small operations, not arithmetic. When numba is installed
+these scalar-loop kernels do the same work in a few microseconds: forward kinematics and
+Jacobians (ExoskeletonModel.evaluate), the Jacobian derivative, the Gram factorization with
+its rank check and every projected manipulability with its gradient (factor_with_indices:
+manipulability.factorize + projected_manipulabilities), and the guarded recursion of eq. (9)
+(resolve_factored: TpikSolver._resolve_factored with StackedTasks.constraints and _guard).
+Without numba (or with MGAXOS_NO_NUMBA=1) the numpy code runs; it is the reference these
+kernels are tested against (tests/test_model.py, tests/test_compiled.py), and each kernel
+mirrors it operation for operation; see there for the formulas.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import tempfile
 
 import numpy as np
 
@@ -22,13 +25,55 @@ try:  # pragma: no cover - depends on the environment
         raise ImportError("disabled by MGAXOS_NO_NUMBA")
     import numba
 
-    njit = numba.njit(cache=True, nogil=True)
     AVAILABLE = True
-except ImportError:  # pragma: no cover
+    UNAVAILABLE_REASON = ""
+except Exception as exc:  # pragma: no cover - a missing or broken numba: the numpy path
     AVAILABLE = False
+    UNAVAILABLE_REASON = str(exc)
 
-    def njit(f):
+#: Where the compiled kernels are cached: "" until the first kernel is defined, then
+#: "numba" (numba's own choice: the package's __pycache__, NUMBA_CACHE_DIR or the user's cache
+#: directory), a per-user directory under the system's temporary directory when numba found
+#: none of those writable, or "none" (compiled again at every start).
+CACHE = ""
+
+
+def _fallback_cache_dir() -> str:
+    """A per-user cache directory under the temporary directory (for a read-only install)."""
+    uid = os.getuid() if hasattr(os, "getuid") else os.getpid()
+    return os.path.join(tempfile.gettempdir(), f"mgaxos-numba-cache-{uid}")
+
+
+def njit(f):
+    """numba.njit(cache=True, nogil=True), never failing for want of a writable cache.
+
+    numba refuses to define a cached function (RuntimeError: no locator available) when
+    neither the package's __pycache__ (a root-owned install), NUMBA_CACHE_DIR nor the user's
+    cache directory is writable, which would make the whole package fail to import. Then a
+    per-user directory under the temporary directory is tried, and last no cache at all.
+    """
+    global CACHE
+    if not AVAILABLE:
         return f
+    if CACHE in ("", "numba"):
+        try:
+            jitted = numba.njit(cache=True, nogil=True)(f)
+            CACHE = "numba"
+            return jitted
+        except (RuntimeError, OSError):
+            pass
+    if CACHE != "none":
+        saved = numba.config.CACHE_DIR
+        try:
+            numba.config.CACHE_DIR = _fallback_cache_dir()  # read when the cache is made
+            jitted = numba.njit(cache=True, nogil=True)(f)
+            CACHE = numba.config.CACHE_DIR
+            return jitted
+        except (RuntimeError, OSError):
+            CACHE = "none"
+        finally:
+            numba.config.CACHE_DIR = saved
+    return numba.njit(nogil=True)(f)
 
 
 #: Central-difference step of the SEW gradient along joint motions, relative to the SEW
@@ -247,11 +292,19 @@ def log_diagonal_derivative(Linv, dJ, Q, out):
             out[k, i] = s
 
 
+#: A Cholesky pivot L_ii^2 below this fraction of its row's G_ii = |J_i|^2 is round-off:
+#: forming G squares the conditioning, so a rank-deficient row keeps a pivot of about
+#: sqrt(eps G_ii) (1e-6 for a SEW row of norm 30, at the singular-value cut-off) that the
+#: determinant bound alone would take for a singular value. Such a stack takes the SVD path.
+RELATIVE_PIVOT = 1e-8
+
+
 @njit
-def blocks_full_rank(L, starts, stops, cutoff):
+def blocks_full_rank(L, J, starts, stops, cutoff):
     """True if every diagonal block L_bb provably has all singular values above ``cutoff``.
 
-    For a k x k block, sigma_min >= |det L_bb| / ||L_bb||_F^(k-1).
+    For a k x k block, sigma_min >= |det L_bb| / ||L_bb||_F^(k-1); and no pivot of the block
+    may be round-off (L_ii^2 <= RELATIVE_PIVOT |J_i|^2).
     """
     for t in range(starts.shape[0]):
         det, fro2 = 1.0, 0.0
@@ -259,9 +312,140 @@ def blocks_full_rank(L, starts, stops, cutoff):
             det *= abs(L[i, i])
             for j in range(starts[t], i + 1):
                 fro2 += L[i, j] * L[i, j]
+            g = 0.0
+            for c in range(J.shape[1]):
+                g += J[i, c] * J[i, c]
+            if not L[i, i] * L[i, i] > RELATIVE_PIVOT * g:
+                return False
         k = stops[t] - starts[t]
         if k > 1:
             det /= fro2 ** (0.5 * (k - 1))
         if not det > cutoff:
             return False
     return True
+
+
+@njit
+def factor_with_indices(J, dJ, starts, stops, cutoff, gradients, L, Linv, Q, m, grads):
+    """Factor J (r, n) and fill every projected index m (t,) and, if ``gradients``, grads (t, n).
+
+    manipulability.factorize + projected_manipulabilities in one call: m_t is the product of
+    |L_ii| over task t's rows, dm_t/dq_k = m_t sum_i d log L_ii / dq_k with dJ (n, r, n).
+    Returns 0 if J J^T is not positive definite (then only L may have been written), 1 if it
+    is but some task block is not provably above ``cutoff`` (the SVD path), 2 otherwise.
+    """
+    if not cholesky_factor(J, L, Linv, Q):
+        return 0
+    full = blocks_full_rank(L, J, starts, stops, cutoff)
+    n, r = Q.shape
+    for t in range(starts.shape[0]):
+        p = 1.0
+        for i in range(starts[t], stops[t]):
+            p *= abs(L[i, i])
+        m[t] = p
+    if gradients:
+        dlog = np.empty((dJ.shape[0], r))
+        log_diagonal_derivative(Linv, dJ, Q, dlog)
+        for t in range(starts.shape[0]):
+            for k in range(n):
+                s = 0.0
+                for i in range(starts[t], stops[t]):
+                    s += dlog[k, i]
+                grads[t, k] = m[t] * s
+    else:
+        for t in range(starts.shape[0]):
+            for k in range(n):
+                grads[t, k] = 0.0
+    return 2 if full else 1
+
+
+#: A guarded index whose sensitivity c to a task's change has c . c at or below this does not
+#: depend on that change: c is round-off (1e-15, e.g. the rotation index and the scapula task;
+#: exactly 0 or not depending on the arithmetic), and projecting along it would move the task
+#: by |d| / |c|, 1e13 times too far. Not guarded, in tpik._guard as here.
+NEGLIGIBLE_SENSITIVITY2 = 1e-18
+
+
+@njit
+def _guard_one(res, weight, lam, c, d):
+    """One constraint of tpik._guard on res in place: True if it removed part of res."""
+    change = 0.0
+    for j in range(res.shape[0]):
+        change += c[j] * res[j]
+    change = d + weight * change
+    if not change < 0.0:
+        return False
+    cc = 0.0
+    for j in range(res.shape[0]):
+        cc += c[j] * c[j]
+    if not cc > NEGLIGIBLE_SENSITIVITY2:
+        return False
+    f = lam * change / (weight * cc)
+    for j in range(res.shape[0]):
+        res[j] -= f * c[j]
+    return True
+
+
+@njit
+def resolve_factored(L, Linv, Q, dx, weights, starts, stops, grads, lam, slack, recovery,
+                     dq, rec):
+    """Eq. (9) from the factorization with the reconstruction guard; fills dq (n,), rec (t,).
+
+    TpikSolver._resolve_factored with StackedTasks.constraints and _guard, in the same order.
+    Inputs are StackedTasks' as arrays: dx (r,) the tasks' changes stacked, weights (t,),
+    grads (t, n) dm_i/dq, lam (t,), slack (t,) with NaN for an unbounded task, recovery (t,).
+    """
+    n, r = Q.shape
+    nt = starts.shape[0]
+    guarded = False
+    for t in range(nt):
+        if lam[t] != 0.0 or not math.isnan(slack[t]):
+            guarded = True
+    GQ = np.zeros((nt, r))  # dm_i/dq . Q
+    if guarded:
+        for t in range(nt):
+            for c in range(r):
+                s = 0.0
+                for a in range(n):
+                    s += grads[t, a] * Q[a, c]
+                GQ[t, c] = s
+    z = np.zeros(r)
+    higher = np.empty(nt)
+    for k in range(nt):
+        a0, a1 = starts[k], stops[k]
+        nb = a1 - a0
+        res = np.empty(nb)
+        for i in range(nb):
+            s = 0.0
+            for c in range(a0):
+                s += L[a0 + i, c] * z[c]
+            res[i] = dx[a0 + i] - s
+        w = weights[k]
+        rec[k] = False
+        if guarded:
+            sens = np.empty((nt, nb))  # dm_i/dq . pinv(J^_k) = GQ_k L_kk^-1
+            for t in range(nt):
+                for j in range(nb):
+                    s = 0.0
+                    for i in range(nb):
+                        s += GQ[t, a0 + i] * Linv[a0 + i, a0 + j]
+                    sens[t, j] = s
+                s = 0.0
+                for c in range(a0):
+                    s += GQ[t, c] * z[c]
+                higher[t] = s
+            if lam[k] > 0.0:
+                rec[k] = _guard_one(res, w, lam[k], sens[k], higher[k] - recovery[k])
+            for t in range(nt):
+                if t != k and not math.isnan(slack[t]):
+                    _guard_one(res, w, 1.0, sens[t], slack[t] + higher[t])
+        for i in range(nb):
+            s = 0.0
+            for j in range(nb):
+                s += Linv[a0 + i, a0 + j] * res[j]
+            z[a0 + i] = w * s
+    for a in range(n):
+        s = 0.0
+        for c in range(r):
+            s += Q[a, c] * z[c]
+        dq[a] = s

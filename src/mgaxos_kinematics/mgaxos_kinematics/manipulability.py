@@ -51,13 +51,14 @@ def factorize(
 
     ``full_rank`` is True when every diagonal block L_ii (the projected Jacobian of task i in
     the basis Q_i) provably has all singular values above ``cutoff``: for a k x k block,
-    sigma_min >= |det L_ii| / ||L_ii||_F^(k-1).
+    sigma_min >= |det L_ii| / ||L_ii||_F^(k-1), and no pivot is round-off
+    (_compiled.RELATIVE_PIVOT).
     """
     r, n = J.shape
-    if compiled:
+    if compiled:  # a rank-deficient stack goes the numpy way, as without the kernels
         L, Linv, Q = np.empty((r, r)), np.empty((r, r)), np.empty((n, r))
-        if _compiled.cholesky_factor(J, L, Linv, Q):
-            return Factorization(L, Linv, Q, _full_rank(L, blocks, cutoff))
+        if _compiled.cholesky_factor(J, L, Linv, Q) and _full_rank(L, J, blocks, cutoff):
+            return Factorization(L, Linv, Q, True)
     G = J @ J.T
     try:
         L = np.linalg.cholesky(G)
@@ -66,12 +67,12 @@ def factorize(
         L = np.linalg.cholesky(G + GRAM_RIDGE * np.eye(r))
         ok = False
     Linv = np.linalg.inv(L)
-    return Factorization(L, Linv, J.T @ Linv.T, ok and _full_rank(L, blocks, cutoff))
+    return Factorization(L, Linv, J.T @ Linv.T, ok and _full_rank(L, J, blocks, cutoff))
 
 
-def _full_rank(L: np.ndarray, blocks: list[slice], cutoff: float) -> bool:
+def _full_rank(L: np.ndarray, J: np.ndarray, blocks: list[slice], cutoff: float) -> bool:
     starts, stops = _block_bounds(_key(blocks))
-    return bool(_compiled.blocks_full_rank(L, starts, stops, cutoff))
+    return bool(_compiled.blocks_full_rank(L, J, starts, stops, cutoff))
 
 
 def _key(blocks: list[slice]) -> tuple[tuple[int, int], ...]:
@@ -122,6 +123,40 @@ def projected_manipulabilities(
             dlog = np.einsum("ib,kba,ai->ki", fac.Linv, dJ, fac.Q)
         grad = m[:, None] * (dlog @ _block_membership(_key(blocks))).T
     return m, grad
+
+
+_NO_DERIVATIVE = np.zeros((0, 0, 0))
+
+
+def factor_with_indices(
+    J: np.ndarray,
+    dJ: np.ndarray | None,
+    blocks: list[slice],
+    cutoff: float,
+    compiled: bool = _compiled.AVAILABLE,
+) -> tuple[Factorization, np.ndarray, np.ndarray]:
+    """factorize + projected_manipulabilities: (factorization, m, grad) of the stacked ``J``.
+
+    With the compiled kernels, one call does the factorization, its rank check and every
+    index with its gradient. The numpy code, the reference the kernel is tested against, goes
+    through the two functions; so does a stack that is not of full rank (the SVD path), with
+    or without the kernels: the indices of a singular block are round-off of the Gram matrix
+    (or of its ridge), which only the same arithmetic reproduces.
+    """
+    if compiled:
+        r, n = J.shape
+        L, Linv, Q = np.empty((r, r)), np.empty((r, r)), np.empty((n, r))
+        m, grad = np.empty(len(blocks)), np.empty((len(blocks), n))
+        starts, stops = _block_bounds(_key(blocks))
+        status = _compiled.factor_with_indices(
+            J, _NO_DERIVATIVE if dJ is None else dJ, starts, stops, cutoff, dJ is not None,
+            L, Linv, Q, m, grad,
+        )
+        if status == 2:
+            return Factorization(L, Linv, Q, True), m, grad
+    fac = factorize(J, blocks, cutoff, compiled=False)
+    m, grad = projected_manipulabilities(fac, dJ, blocks, compiled)
+    return fac, m, grad
 
 
 def task_manipulabilities(

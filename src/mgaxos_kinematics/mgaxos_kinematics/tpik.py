@@ -29,17 +29,18 @@ Units: radians, metres, seconds; all vectors in the base frame 0.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import so3
+from . import _compiled, so3
 from .manipulability import (
     Factorization,
+    factor_with_indices,
     factorize,
-    projected_manipulabilities,
     task_manipulabilities,
 )
 from .model import TASK_ROWS, ExoskeletonModel, KinematicsBatch, as_configuration
@@ -375,11 +376,12 @@ class DifferentialIkSolver:
         dJ = None
         if bounded:
             dJ = self.model.jacobian_derivative(kin)
-            dJ = dJ if every_row else dJ[:, rows]
-        fac = factorize(Ja, blocks, cfg.singular_value_cutoff, self.model.compiled)
+            dJ = dJ if every_row else np.ascontiguousarray(dJ[:, rows])
         if cfg.manipulability_source == "projected":
-            m, grads = projected_manipulabilities(fac, dJ, blocks, self.model.compiled)
+            fac, m, grads = factor_with_indices(Ja, dJ, blocks, cfg.singular_value_cutoff,
+                                                self.model.compiled)
         else:
+            fac = factorize(Ja, blocks, cfg.singular_value_cutoff, self.model.compiled)
             m, grads = task_manipulabilities(Ja, dJ, blocks)
         # Anticipation: an index falling fast (at the rate of the last commanded motion, which
         # a lagging servo keeps executing for a while) is guarded as if it were already where
@@ -450,6 +452,23 @@ class StackedTasks:
     recovery: list[float]  # increase of each index required this step (below its bound)
     cutoff: float
 
+    @functools.cached_property
+    def kernel_inputs(self) -> tuple[np.ndarray, ...]:
+        """What _compiled.resolve_factored reads, as arrays: (dx, weights, starts, stops,
+        gradients, lam, slack, recovery); an unbounded task's slack is NaN.
+
+        The kernel evaluates :meth:`constraints` and _guard from these, in the same order;
+        tests/test_compiled.py checks that it gives the numpy recursion's dq and flags.
+        """
+        starts = np.array([b.start for b in self.blocks], dtype=np.int64)
+        stops = np.array([b.stop for b in self.blocks], dtype=np.int64)
+        dx = np.concatenate([t.dx for t in self.tasks])
+        slack = [math.nan if x is None else x for x in self.slack]
+        return (dx, np.array([t.weight for t in self.tasks], dtype=float), starts, stops,
+                np.ascontiguousarray(self.gradients, dtype=float),
+                np.array(self.lam, dtype=float), np.array(slack, dtype=float),
+                np.array(self.recovery, dtype=float))
+
     def constraints(self, k: int, sensitivity: np.ndarray, higher_change: np.ndarray):
         """Guards on task k's change: (i, weight, c_i, d_i) for the indices it must respect.
 
@@ -489,7 +508,7 @@ def _guard(r: np.ndarray, weight: float, constraints, own: int) -> tuple[np.ndar
         change = d + weight * float(c @ r)
         if change < 0.0:
             cc = float(c @ c)  # only when needed: this loop runs on the hot path
-            if cc > 0.0:
+            if cc > _compiled.NEGLIGIBLE_SENSITIVITY2:  # else c is round-off: m_i ignores r
                 r = r - (lam * change / (weight * cc)) * c
                 own_active = own_active or i == own
     return r, own_active
@@ -506,9 +525,19 @@ class TpikSolver(DifferentialIkSolver):
     """
 
     def _resolve(self, problem: StackedTasks, J, fac: Factorization):
-        if fac.full_rank:
-            return self._resolve_factored(problem, fac)
-        return self._resolve_recursive(problem, J)
+        if not fac.full_rank:
+            return self._resolve_recursive(problem, J)
+        if self.model.compiled:
+            return self._resolve_compiled(problem, fac)
+        return self._resolve_factored(problem, fac)
+
+    @staticmethod
+    def _resolve_compiled(problem: StackedTasks, fac: Factorization):
+        """_resolve_factored in one compiled kernel (the numpy method is its reference)."""
+        dq = np.empty(fac.Q.shape[0])
+        rec = np.empty(len(problem.tasks), dtype=np.bool_)
+        _compiled.resolve_factored(fac.L, fac.Linv, fac.Q, *problem.kernel_inputs, dq, rec)
+        return dq, rec
 
     def _resolve_factored(self, problem: StackedTasks, fac: Factorization):
         """Eq. (9) from the factorization: y_i = L_ii^-1 (dx_i - sum_{s<i} L_is y_s)."""
