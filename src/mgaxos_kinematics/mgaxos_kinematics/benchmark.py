@@ -1,17 +1,35 @@
-"""Benchmark of one control step: TPIK (eq. 9 + reconstruction + limits) vs the DLS baseline.
+"""Benchmark of one control step, beside pink's QP step and pinocchio + DLS, in one run.
 
-    python -m mgaxos_kinematics.benchmark [--steps N] [--json FILE] [--numpy-only]
+    python -m mgaxos_kinematics.benchmark [--steps N] [--rounds R] [--json FILE]
 
-Each solver runs the same closed-loop trajectory (Section VII-A style: the handle moves
-forward into the workspace boundary, so free, transition and reconstructing steps all occur)
-with all four tasks active, and every `step` call is timed with perf_counter_ns. Prints the
-median, 99th percentile and maximum per step, and the TPIK/DLS ratio. A figure, not a test.
+Every case drives the same closed-loop line (Section VII-A style: the handle moves forward at
+5 cm/s into the workspace boundary, restarting every 6 s, so free, transition and
+reconstructing steps all occur) from the same start, and every step call is timed with
+perf_counter_ns. The cases run in interleaved rounds (R rounds of N/R steps each, in turn), so
+that the machine's load, which varies on a shared 2-core host, weighs on all of them alike:
+
+- ``tpik``: this project's TpikSolver.step (4 tasks, projected manipulabilities and their
+  gradients, reconstruction, joint and velocity limits), with the numba kernels, and
+  ``tpik numpy`` on the numpy path alone (MGAXOS_NO_NUMBA=1's code);
+- ``dls``: the project's DLS baseline (damped inverse of the stacked 8x8 Jacobian);
+- ``pink``: pink's QP step (github stephane-caron/pink, PyPI ``pin-pink``) on the same arm,
+  its model built from this project's URDF (urdf.py): a 6-D frame task on the handle plus a
+  posture task, position and velocity limits, solved by daqp; the time of one step is
+  Configuration.update(q) + set_target + solve_ik;
+- ``pin+dls``: pinocchio's frame Jacobian and a 6x6 damped least-squares solve.
+
+pink, daqp and pinocchio are optional (never dependencies of this project): without them the
+benchmark says so and times the project's cases (scripts/bench_env.sh makes an environment
+outside the repository that has them). Prints the interpreter, numpy and numba versions, the
+load average before and after, per case the median / p99 / max, and the ratio to pink.
+A figure, not a test.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -20,69 +38,214 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import _compiled
+from . import _compiled, so3
 from .dh import READY_POSE, LinkLengths
 from .dls import DlsSolver
 from .model import ExoskeletonModel
 from .tpik import TaskTargets, TpikConfig, TpikSolver
 
-
-def _run(solver, model: ExoskeletonModel, steps: int) -> tuple[np.ndarray, dict]:
-    q = READY_POSE.copy()
-    fk = model.forward(q)
-    base = TaskTargets(scapula=q[0], handle_position=fk.handle_position,
-                       handle_rotation=fk.handle_rotation, sew_angle=model.sew_angle(q))
-    v = np.array([0.0, -0.05, 0.0])  # 5 cm/s forward: reaches the boundary after ~2 s
-    dt = solver.config.dt
-    times = np.empty(steps)
-    recon = 0
-    for k in range(steps):
-        t = replace(base, handle_position=base.handle_position + v * (k % 600) * dt,
-                    handle_linear_velocity=v)
-        if k % 600 == 0:  # restart the line so the run mixes free and boundary steps
-            q = READY_POSE.copy()
-        t0 = time.perf_counter_ns()
-        res = solver.step(q, t)
-        times[k] = (time.perf_counter_ns() - t0) * 1e-3
-        recon += bool(res.reconstructing.any())
-        q = q + res.joint_velocities * dt
-    return times, {"reconstructing_fraction": recon / steps}
+#: Steps of one pass along the line before it restarts from READY_POSE.
+LINE_STEPS = 600
+SPEED = np.array([0.0, -0.05, 0.0])  # 5 cm/s forward: reaches the boundary after ~2 s
 
 
-def _stats(times: np.ndarray) -> dict[str, float]:
-    return {"median_us": float(np.median(times)), "p99_us": float(np.percentile(times, 99)),
-            "max_us": float(times.max()), "mean_us": float(times.mean())}
+def _paper_model(compiled: bool) -> ExoskeletonModel:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ExoskeletonModel(LinkLengths.paper_simulation(), allow_out_of_range=True,
+                                compiled=compiled)
+
+
+class _Line:
+    """The commanded line and a case's own closed-loop state along it."""
+
+    def __init__(self, model: ExoskeletonModel, dt: float) -> None:
+        q = READY_POSE.copy()
+        fk = model.forward(q)
+        self.base = TaskTargets(scapula=q[0], handle_position=fk.handle_position,
+                                handle_rotation=fk.handle_rotation, sew_angle=model.sew_angle(q))
+        self.dt = dt
+        self.k = 0
+        self.q = q
+
+    def next_targets(self) -> TaskTargets:
+        if self.k % LINE_STEPS == 0:
+            self.q = READY_POSE.copy()
+        p = self.base.handle_position + SPEED * (self.k % LINE_STEPS) * self.dt
+        self.k += 1
+        return replace(self.base, handle_position=p, handle_linear_velocity=SPEED)
+
+
+class _SolverCase:
+    """A project solver (TpikSolver or DlsSolver) stepping along the line."""
+
+    def __init__(self, solver, model: ExoskeletonModel) -> None:
+        self.solver = solver
+        self.line = _Line(model, solver.config.dt)
+        self.reconstructing = 0
+        self.steps = 0
+
+    def run(self, n: int, out: list[float]) -> None:
+        line, solver = self.line, self.solver
+        for _ in range(n):
+            targets = line.next_targets()
+            t0 = time.perf_counter_ns()
+            res = solver.step(line.q, targets)
+            out.append((time.perf_counter_ns() - t0) * 1e-3)
+            self.reconstructing += bool(res.reconstructing.any())
+            self.steps += 1
+            line.q = line.q + res.joint_velocities * line.dt
+
+    def extra(self) -> dict:
+        return {"reconstructing_fraction": self.reconstructing / max(self.steps, 1)}
+
+
+class _PinkCase:
+    """pink's QP step on the same arm: frame task on the handle + posture, limits, daqp."""
+
+    def __init__(self, model: ExoskeletonModel, dt: float) -> None:
+        import pink  # noqa: F401  (optional, see the module docstring)
+        import pinocchio as pin
+        from pink.limits import ConfigurationLimit, VelocityLimit
+        from pink.tasks import FrameTask, PostureTask
+
+        from .urdf import HANDLE_LINK, build_urdf
+
+        self.pin, self.pink = pin, sys.modules["pink"]
+        self.model = pin.buildModelFromXML(build_urdf(model.lengths, allow_out_of_range=True))
+        self.data = self.model.createData()
+        self.line = _Line(model, dt)
+        self.frame = HANDLE_LINK
+        gain = TpikConfig().gain * dt  # the project's K dt: the same closed loop per step
+        self.task = FrameTask(HANDLE_LINK, position_cost=1.0, orientation_cost=1.0, gain=gain)
+        self.posture = PostureTask(cost=1e-3)
+        self.posture.set_target(READY_POSE.copy())
+        self.limits = [ConfigurationLimit(self.model), VelocityLimit(self.model)]
+        self.configuration = self.pink.Configuration(self.model, self.data, READY_POSE.copy())
+        self.tasks = [self.task, self.posture]
+
+    def run(self, n: int, out: list[float]) -> None:
+        pin, line, cfg = self.pin, self.line, self.configuration
+        solve_ik = self.pink.solve_ik
+        for _ in range(n):
+            t = line.next_targets()
+            target = pin.SE3(t.handle_rotation, t.handle_position)
+            t0 = time.perf_counter_ns()
+            cfg.update(line.q)
+            self.task.set_target(target)
+            v = solve_ik(cfg, self.tasks, line.dt, solver="daqp", limits=self.limits,
+                         safety_break=False)
+            out.append((time.perf_counter_ns() - t0) * 1e-3)
+            line.q = line.q + v * line.dt
+
+    def extra(self) -> dict:
+        return {"pink": getattr(self.pink, "__version__", "?"), "pinocchio": self.pin.__version__}
+
+
+class _PinDlsCase(_PinkCase):
+    """pinocchio's frame Jacobian of the handle and a 6x6 damped least-squares step."""
+
+    DAMPING = 1e-3
+
+    def run(self, n: int, out: list[float]) -> None:
+        pin, line, model, data = self.pin, self.line, self.model, self.data
+        fid = model.getFrameId(self.frame)
+        rf = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        K = TpikConfig().gain
+        eye = self.DAMPING**2 * np.eye(6)
+        for _ in range(n):
+            t = line.next_targets()
+            t0 = time.perf_counter_ns()
+            J = pin.computeFrameJacobian(model, data, line.q, fid, rf)
+            pin.updateFramePlacement(model, data, fid)
+            M = data.oMf[fid]
+            v = t.handle_linear_velocity + K * (t.handle_position - M.translation)
+            twist = np.concatenate((v, K * so3.log(t.handle_rotation @ M.rotation.T)))
+            qd = J.T @ np.linalg.solve(J @ J.T + eye, twist)
+            out.append((time.perf_counter_ns() - t0) * 1e-3)
+            line.q = line.q + qd * line.dt
+
+
+def _stats(times) -> dict[str, float]:
+    t = np.asarray(times)
+    return {"median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99)),
+            "max_us": float(t.max()), "mean_us": float(t.mean())}
+
+
+def _cases(numpy_only: bool) -> tuple[dict, list[str]]:
+    cfg = TpikConfig()
+    cases: dict = {}
+    notes: list[str] = []
+    numpy_model = _paper_model(compiled=False)
+    if _compiled.AVAILABLE and not numpy_only:
+        model = _paper_model(compiled=True)
+        cases["tpik"] = _SolverCase(TpikSolver(model, cfg), model)
+    else:
+        notes.append(f"compiled kernels: not available ({_compiled.UNAVAILABLE_REASON})"
+                     if not _compiled.AVAILABLE else "compiled kernels: off (--numpy-only)")
+    cases["tpik numpy"] = _SolverCase(TpikSolver(numpy_model, cfg), numpy_model)
+    dls_model = numpy_model if "tpik" not in cases else cases["tpik"].solver.model
+    cases["dls"] = _SolverCase(DlsSolver(dls_model, cfg), dls_model)
+    try:
+        cases["pink"] = _PinkCase(numpy_model, cfg.dt)
+        cases["pin+dls"] = _PinDlsCase(numpy_model, cfg.dt)
+    except ImportError as exc:
+        notes.append(f"pink not timed: {exc} (install pin-pink, daqp and pin outside the "
+                     "repository: bash scripts/bench_env.sh)")
+    return cases, notes
+
+
+def _versions() -> dict:
+    try:
+        import numba
+        numba_version = numba.__version__
+    except ImportError:
+        numba_version = None
+    return {"interpreter": sys.executable, "python": sys.version.split()[0],
+            "numpy": np.__version__, "numba": numba_version, "machine": platform.machine(),
+            "compiled_kernels": _compiled.AVAILABLE}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--steps", type=int, default=6000, help="timed steps per case")
+    ap.add_argument("--rounds", type=int, default=20, help="interleaved rounds")
     ap.add_argument("--json", help="also write the figures to this JSON file")
-    ap.add_argument("--numpy-only", action="store_true", help="do not use the numba kernels")
+    ap.add_argument("--numpy-only", action="store_true", help="do not time the numba kernels")
     args = ap.parse_args(argv)
-    compiled = _compiled.AVAILABLE and not args.numpy_only
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        model = ExoskeletonModel(LinkLengths.paper_simulation(), allow_out_of_range=True,
-                                 compiled=compiled)
-    solvers = {"tpik": TpikSolver(model, TpikConfig()), "dls": DlsSolver(model, TpikConfig())}
-    report: dict = {
-        "python": sys.version.split()[0], "numpy": np.__version__,
-        "machine": platform.machine(), "compiled_kernels": compiled, "steps": args.steps,
-    }
-    for name, solver in solvers.items():
-        _run(solver, model, 200)  # warm-up (JIT compilation, caches)
-        times, extra = _run(solver, model, args.steps)
-        report[name] = {**_stats(times), **extra}
-    report["ratio_tpik_over_dls_median"] = report["tpik"]["median_us"] / report["dls"]["median_us"]
-    print(f"MGAXOS control step, {args.steps} steps, Python {report['python']}, numpy "
-          f"{report['numpy']}, compiled kernels: {'yes' if compiled else 'no (numpy)'}")
-    print(f"{'solver':8s} {'median':>10s} {'p99':>10s} {'max':>10s}  reconstructing")
-    for name in solvers:
+    if args.steps < 1 or args.rounds < 1:
+        ap.error("--steps and --rounds must be >= 1")
+    cases, notes = _cases(args.numpy_only)
+    for case in cases.values():  # warm-up: JIT compilation or cache load, first-call costs
+        case.run(200, [])
+    report: dict = {**_versions(), "steps": args.steps, "rounds": args.rounds,
+                    "load_before": os.getloadavg()}
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    per_round = max(1, args.steps // args.rounds)
+    for _ in range(args.rounds):
+        for name, case in cases.items():
+            case.run(per_round, times[name])
+    report["load_after"] = os.getloadavg()
+    for name, case in cases.items():
+        report[name] = {**_stats(times[name]), **case.extra()}
+    pink = report.get("pink", {}).get("median_us")
+    print(f"MGAXOS control step: {report['interpreter']} (Python {report['python']}), numpy "
+          f"{report['numpy']}, numba {report['numba'] or 'not installed'}, "
+          f"compiled kernels {'on' if report['compiled_kernels'] else 'off'}")
+    print(f"{per_round * args.rounds} steps per case in {args.rounds} interleaved rounds; "
+          "load average (1, 5, 15 min) before "
+          + ", ".join(f"{x:.2f}" for x in report["load_before"]) + "; after "
+          + ", ".join(f"{x:.2f}" for x in report["load_after"]))
+    for note in notes:
+        print(note)
+    print(f"{'case':12s} {'median':>10s} {'p99':>10s} {'max':>10s} {'x pink':>7s}")
+    for name in cases:
         r = report[name]
-        print(f"{name:8s} {r['median_us']:8.1f}us {r['p99_us']:8.1f}us {r['max_us']:8.1f}us"
-              f"  {100 * r['reconstructing_fraction']:5.1f}% of steps")
-    print(f"TPIK / DLS (median): {report['ratio_tpik_over_dls_median']:.2f}")
+        ratio = f"{r['median_us'] / pink:7.2f}" if pink else "      -"
+        if pink:
+            r["ratio_to_pink_median"] = r["median_us"] / pink
+        print(f"{name:12s} {r['median_us']:8.1f}us {r['p99_us']:8.1f}us {r['max_us']:8.1f}us "
+              f"{ratio}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(report, fh, indent=2)
