@@ -189,8 +189,10 @@ def kinematics(q, ca, sa, a, d, hand, v, tol, F, P, JP, J, A, grad, ew):
 
 
 @njit
-def jacobian_derivative(F, JP, A, grad, ew, v, tol, h, dJ):
-    """Fill dJ (8, 8, 8) [k, row, j] = dJ[row, j]/dq_k (see ExoskeletonModel); h: SEW step."""
+def jacobian_derivative(F, JP, A, grad, ew, v, tol, bend, clearance, dJ):
+    """Fill dJ (8, 8, 8) [k, row, j] = dJ[row, j]/dq_k (see ExoskeletonModel); the SEW step
+    is sew_fd_step(ew, bend, clearance)."""
+    h = sew_fd_step(ew, bend, clearance)
     H = np.zeros((4, 8, 8, 3))  # point Hessians [point, k, j]
     for k in range(8):
         zk0, zk1, zk2 = F[k + 1, 0, 2], F[k + 1, 1, 2], F[k + 1, 2, 2]
@@ -387,16 +389,17 @@ def _guard_one(res, weight, lam, c, d):
 
 
 @njit
-def resolve_factored(L, Linv, Q, dx, weights, starts, stops, grads, lam, slack, recovery,
-                     dq, rec):
+def resolve_factored(L, Linv, Q, dx, guard, starts, stops, grads, dq, rec):
     """Eq. (9) from the factorization with the reconstruction guard; fills dq (n,), rec (t,).
 
     TpikSolver._resolve_factored with StackedTasks.constraints and _guard, in the same order.
-    Inputs are StackedTasks' as arrays: dx (r,) the tasks' changes stacked, weights (t,),
-    grads (t, n) dm_i/dq, lam (t,), slack (t,) with NaN for an unbounded task, recovery (t,).
+    Inputs are StackedTasks' as arrays (StackedTasks.kernel_inputs): dx (r,) the tasks'
+    changes stacked; guard (4, t) = [lam, slack (NaN for an unbounded task), recovery,
+    weight] per task; grads (t, n) dm_i/dq; starts, stops (t,) the rows of each task.
     """
     n, r = Q.shape
     nt = starts.shape[0]
+    lam, slack, recovery, weights = guard[0], guard[1], guard[2], guard[3]
     guarded = False
     for t in range(nt):
         if lam[t] != 0.0 or not math.isnan(slack[t]):
@@ -449,3 +452,13 @@ def resolve_factored(L, Linv, Q, dx, weights, starts, stops, grads, lam, slack, 
         for c in range(r):
             s += Q[a, c] * z[c]
         dq[a] = s
+
+
+@njit
+def passes_a_stop(q, dq, lower, upper):
+    """True if some joint would end beyond [lower, upper] (or not move back toward it):
+    dq > max(upper - q, 0) or dq < min(lower - q, 0), as DifferentialIkSolver checks."""
+    for j in range(q.shape[0]):
+        if dq[j] > max(upper[j] - q[j], 0.0) or dq[j] < min(lower[j] - q[j], 0.0):
+            return True
+    return False

@@ -121,7 +121,7 @@ def as_configuration(q, name: str = "q") -> np.ndarray:
         raise ValueError(f"{name} must be {N_JOINTS} numbers, got {q!r}") from exc
     if arr.shape != (N_JOINTS,):
         raise ValueError(f"{name} must have shape ({N_JOINTS},), got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not all(map(math.isfinite, arr.tolist())):  # a tenth of np.isfinite(arr).all()
         bad = np.flatnonzero(~np.isfinite(arr)) + 1
         raise ValueError(f"{name} has non-finite joint angles at joints {bad.tolist()}")
     return arr
@@ -351,7 +351,8 @@ class ExoskeletonModel:
             _compiled.jacobian_derivative(
                 kin.frames[index], kin.point_jacobians[index], kin.sew_point_jacobian[index],
                 kin.sew_gradient[index], kin.sew_vectors[index], self.sew_reference,
-                SEW_UNDEFINED_TOLERANCE, self._sew_step(kin, index), dJ,
+                SEW_UNDEFINED_TOLERANCE, float(kin.arm_bend[index]),
+                float(kin.reference_clearance[index]), dJ,
             )
             return dJ
         Z = kin.frames[index, 1:, :3, 2]  # (8, 3)

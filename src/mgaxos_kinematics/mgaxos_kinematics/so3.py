@@ -14,7 +14,6 @@ import numpy as np
 ROTATION_TOLERANCE = 1e-6
 #: Tolerance on | ||q|| - 1 | for a quaternion to count as a unit quaternion.
 QUATERNION_TOLERANCE = 1e-3
-_EYE3 = np.eye(3)
 
 
 def is_rotation(R, tol: float = ROTATION_TOLERANCE) -> bool:
@@ -26,7 +25,15 @@ def is_rotation(R, tol: float = ROTATION_TOLERANCE) -> bool:
     det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
     if not abs(det - 1.0) <= tol:  # also False for NaN
         return False
-    return float(np.abs(R.T @ R - _EYE3).max()) <= tol
+    # max |R^T R - I| <= tol, in scalar math (a quarter of numpy's cost at 3x3)
+    cols = ((a, d, g), (b, e, h), (c, f, i))
+    for j in range(3):
+        x0, x1, x2 = cols[j]
+        for k in range(j, 3):
+            y0, y1, y2 = cols[k]
+            if not abs(x0 * y0 + x1 * y1 + x2 * y2 - (1.0 if j == k else 0.0)) <= tol:
+                return False
+    return True
 
 
 def exp(omega) -> np.ndarray:

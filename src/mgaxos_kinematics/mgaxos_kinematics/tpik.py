@@ -39,6 +39,8 @@ import numpy as np
 from . import _compiled, so3
 from .manipulability import (
     Factorization,
+    _block_bounds,
+    _key,
     factor_with_indices,
     factorize,
     task_manipulabilities,
@@ -59,6 +61,20 @@ __all__ = [
 
 _N = 8
 _ALL_ROWS = list(range(8))
+_TASK_INDEX = {name: i for i, name in enumerate(TASK_NAMES)}
+
+
+@functools.lru_cache(maxsize=64)
+def _stacking(names: tuple[str, ...]) -> tuple[list[slice], list[int], bool]:
+    """Rows of each active task in the stack, the stacked rows of the 8x8 Jacobian, and
+    whether they are all of them in order (then the Jacobian is used as it is)."""
+    blocks, rows, start = [], [], 0
+    for name in names:
+        n = TASK_DIMS[name]
+        blocks.append(slice(start, start + n))
+        rows.extend(range(TASK_ROWS[name].start, TASK_ROWS[name].stop))
+        start += n
+    return blocks, rows, rows == _ALL_ROWS
 
 
 def reconstruction_weight(m: float, bound: float, width: float) -> float:
@@ -270,7 +286,7 @@ class DifferentialIkSolver:
         kin = self.model.evaluate(q[None])
         res = self._solve(q, kin, targets, dt)
         self._last_qd = res.joint_velocities if res.ok else None
-        if not np.isfinite(res.joint_velocities).all():
+        if not all(map(math.isfinite, res.joint_velocities.tolist())):
             res = TpikResult.refusal("non-finite joint velocity computed; holding")
         res.solve_time = time.perf_counter() - t0
         return res
@@ -281,41 +297,40 @@ class DifferentialIkSolver:
         K = cfg.gain
         errors: dict[str, np.ndarray] = {}
         tasks: list[_Task] = []
-        weights = np.zeros(len(TASK_NAMES))
-        sew_defined = bool(np.isfinite(kin.sew_angle[0]))
+        weights = [0.0] * len(TASK_NAMES)
+        phi = float(kin.sew_angle[0])
+        sew_defined = math.isfinite(phi)
         for name in cfg.priority:
-            i = TASK_NAMES.index(name)
+            weight = 1.0
             if name == "scapula" and targets.scapula is not None:
-                err = np.array([targets.scapula - q[0]])
-                rate = np.array([targets.scapula_rate])
-                weight = 1.0
+                e = targets.scapula - float(q[0])
+                err = np.array([e])
+                dx = np.array([(targets.scapula_rate + K * e) * dt])
             elif name == "position" and targets.handle_position is not None:
                 err = targets.handle_position - kin.handle_position[0]
-                rate = targets.handle_linear_velocity
-                weight = 1.0
+                dx = (targets.handle_linear_velocity + K * err) * dt
             elif name == "rotation" and targets.handle_rotation is not None:
                 err = so3.rotation_error(targets.handle_rotation, kin.handle_rotation[0])
-                rate = targets.handle_angular_velocity
-                weight = 1.0
+                dx = (targets.handle_angular_velocity + K * err) * dt
             elif name == "sew" and targets.sew_angle is not None:
                 if not sew_defined:
                     continue
-                err = np.array([so3.wrap_angle(targets.sew_angle - kin.sew_angle[0])])
-                rate = np.array([targets.sew_rate])
+                e = so3.wrap_angle(targets.sew_angle - phi)
+                err = np.array([e])
                 cond = min(float(kin.arm_bend[0]), float(kin.reference_clearance[0]))
                 weight = _fade(cond, *cfg.sew_fade)
                 if weight <= 0.0:
                     errors[name] = err
                     continue
+                dx = np.array([(targets.sew_rate + K * e) * dt])
             else:
                 continue
+            i = _TASK_INDEX[name]
             errors[name] = err
             weights[i] = weight
-            tasks.append(
-                _Task(name, i, TASK_ROWS[name], (rate + K * err) * dt, weight,
-                      cfg.manipulability_bounds[i], cfg.transition_bounds[i])
-            )
-        return tasks, errors, weights, sew_defined
+            tasks.append(_Task(name, i, TASK_ROWS[name], dx, weight,
+                               cfg.manipulability_bounds[i], cfg.transition_bounds[i]))
+        return tasks, errors, np.array(weights), sew_defined
 
     def _solve(self, q, kin, targets, dt) -> TpikResult:
         cfg = self.config
@@ -331,10 +346,10 @@ class DifferentialIkSolver:
             dq, rec = self._resolve(problem, problem.jacobian, problem.factorization)
             if cfg.joint_limits:
                 dq, locked = self._respect_joint_limits(q, problem, dq)
-            for k, task in enumerate(tasks):
-                m[task.index] = problem.manipulability[k]
-                grad[task.index] = problem.gradients[k]
-                recon[task.index] = rec[k]
+            order = [task.index for task in tasks]
+            m[order] = problem.manipulability
+            grad[order] = problem.gradients
+            recon[order] = rec
         qd = dq / dt
         scale = 1.0
         if cfg.velocity_limits:
@@ -342,9 +357,10 @@ class DifferentialIkSolver:
             if peak > 1.0:
                 scale = 1.0 / peak
                 qd = qd * scale
-        norms = np.full(len(TASK_NAMES), np.nan)
+        norms = [math.nan] * len(TASK_NAMES)
         for name, err in errors.items():
-            norms[TASK_NAMES.index(name)] = math.sqrt(float(err @ err))
+            norms[_TASK_INDEX[name]] = math.sqrt(float(err @ err))
+        norms = np.array(norms)
         return TpikResult(
             joint_velocities=qd,
             manipulability=m,
@@ -361,13 +377,7 @@ class DifferentialIkSolver:
     def _problem(self, J, kin, tasks, dt: float) -> StackedTasks:
         """Stack the active rows, and compute every m_i, dm_i/dq and reconstruction weight."""
         cfg = self.config
-        blocks, rows, start = [], [], 0
-        for t in tasks:
-            n = TASK_DIMS[t.name]
-            blocks.append(slice(start, start + n))
-            rows.extend(range(t.rows.start, t.rows.stop))
-            start += n
-        every_row = rows == _ALL_ROWS
+        blocks, rows, every_row = _stacking(tuple([t.name for t in tasks]))
         Ja = J if every_row else J[rows]
         bounded = cfg.reconstruction and any(t.bound > 0.0 for t in tasks)
         # The bound of a task that is fading out (the SEW task as phi becomes undefined) is not
@@ -413,6 +423,9 @@ class DifferentialIkSolver:
         of the margin): moving it up to the stop would be motion no reconstruction guard sees.
         """
         lim = self.model.limits
+        if self.model.compiled and not _compiled.passes_a_stop(q, dq, lim.safe_lower,
+                                                               lim.safe_upper):
+            return dq, np.zeros(_N, dtype=bool)  # the check below, in one call
         room_up = np.maximum(lim.safe_upper - q, 0.0)  # how far each joint may still move
         room_down = np.minimum(lim.safe_lower - q, 0.0)
         locked = np.zeros(_N, dtype=bool)
@@ -454,20 +467,19 @@ class StackedTasks:
 
     @functools.cached_property
     def kernel_inputs(self) -> tuple[np.ndarray, ...]:
-        """What _compiled.resolve_factored reads, as arrays: (dx, weights, starts, stops,
-        gradients, lam, slack, recovery); an unbounded task's slack is NaN.
+        """What _compiled.resolve_factored reads, as arrays: dx (the tasks' changes stacked),
+        guard = [lam, slack, recovery, weight] per task (an unbounded task's slack NaN),
+        the first and last rows of each task, and the gradients.
 
         The kernel evaluates :meth:`constraints` and _guard from these, in the same order;
         tests/test_compiled.py checks that it gives the numpy recursion's dq and flags.
         """
-        starts = np.array([b.start for b in self.blocks], dtype=np.int64)
-        stops = np.array([b.stop for b in self.blocks], dtype=np.int64)
-        dx = np.concatenate([t.dx for t in self.tasks])
+        starts, stops = _block_bounds(_key(self.blocks))
         slack = [math.nan if x is None else x for x in self.slack]
-        return (dx, np.array([t.weight for t in self.tasks], dtype=float), starts, stops,
-                np.ascontiguousarray(self.gradients, dtype=float),
-                np.array(self.lam, dtype=float), np.array(slack, dtype=float),
-                np.array(self.recovery, dtype=float))
+        guard = np.array([self.lam, slack, self.recovery, [t.weight for t in self.tasks]],
+                         dtype=float)
+        return (np.concatenate([t.dx for t in self.tasks]), guard, starts, stops,
+                np.ascontiguousarray(self.gradients, dtype=float))
 
     def constraints(self, k: int, sensitivity: np.ndarray, higher_change: np.ndarray):
         """Guards on task k's change: (i, weight, c_i, d_i) for the indices it must respect.
@@ -536,7 +548,9 @@ class TpikSolver(DifferentialIkSolver):
         """_resolve_factored in one compiled kernel (the numpy method is its reference)."""
         dq = np.empty(fac.Q.shape[0])
         rec = np.empty(len(problem.tasks), dtype=np.bool_)
-        _compiled.resolve_factored(fac.L, fac.Linv, fac.Q, *problem.kernel_inputs, dq, rec)
+        dx, guard, starts, stops, grads = problem.kernel_inputs
+        _compiled.resolve_factored(fac.L, fac.Linv, fac.Q, dx, guard, starts, stops, grads, dq,
+                                   rec)
         return dq, rec
 
     def _resolve_factored(self, problem: StackedTasks, fac: Factorization):
