@@ -15,6 +15,8 @@
 
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>mgaxos_msgs</exec_depend>
+  <!-- the compiled kernels of the control step (optional: without it the numpy path runs) -->
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rclpy</exec_depend>
