@@ -389,17 +389,25 @@ def _guard_one(res, weight, lam, c, d):
 
 
 @njit
-def resolve_factored(L, Linv, Q, dx, guard, starts, stops, grads, dq, rec):
+def resolve_factored(L, Linv, Q, values, grads, dq, rec):
     """Eq. (9) from the factorization with the reconstruction guard; fills dq (n,), rec (t,).
 
     TpikSolver._resolve_factored with StackedTasks.constraints and _guard, in the same order.
-    Inputs are StackedTasks' as arrays (StackedTasks.kernel_inputs): dx (r,) the tasks'
-    changes stacked; guard (4, t) = [lam, slack (NaN for an unbounded task), recovery,
-    weight] per task; grads (t, n) dm_i/dq; starts, stops (t,) the rows of each task.
+    Inputs are StackedTasks' (StackedTasks.kernel_inputs): grads (t, n) dm_i/dq and, in one
+    array (one construction per step), values (6 t + r,) = [first row of each task, its
+    past-the-last row, dx (the tasks' changes stacked), lam, slack (NaN for an unbounded
+    task), recovery, weight].
     """
     n, r = Q.shape
-    nt = starts.shape[0]
-    lam, slack, recovery, weights = guard[0], guard[1], guard[2], guard[3]
+    nt = grads.shape[0]
+    starts = np.empty(nt, dtype=np.int64)
+    stops = np.empty(nt, dtype=np.int64)
+    for t in range(nt):
+        starts[t], stops[t] = int(values[t]), int(values[nt + t])
+    o = 2 * nt
+    dx = values[o:o + r]
+    lam, slack = values[o + r:o + r + nt], values[o + r + nt:o + r + 2 * nt]
+    recovery, weights = values[o + r + 2 * nt:o + r + 3 * nt], values[o + r + 3 * nt:]
     guarded = False
     for t in range(nt):
         if lam[t] != 0.0 or not math.isnan(slack[t]):

@@ -39,8 +39,6 @@ import numpy as np
 from . import _compiled, so3
 from .manipulability import (
     Factorization,
-    _block_bounds,
-    _key,
     factor_with_indices,
     factorize,
     task_manipulabilities,
@@ -62,6 +60,7 @@ __all__ = [
 _N = 8
 _ALL_ROWS = list(range(8))
 _TASK_INDEX = {name: i for i, name in enumerate(TASK_NAMES)}
+_ALL_TASKS = list(range(len(TASK_NAMES)))
 
 
 @functools.lru_cache(maxsize=64)
@@ -336,20 +335,27 @@ class DifferentialIkSolver:
         cfg = self.config
         J = kin.jacobian[0]
         tasks, errors, weights, sew_defined = self._tasks(q, kin, targets, dt)
-        m = np.full(len(TASK_NAMES), np.nan)
-        grad = np.zeros((len(TASK_NAMES), _N))
-        recon = np.zeros(len(TASK_NAMES), dtype=bool)
-        locked = np.zeros(_N, dtype=bool)
-        dq = np.zeros(_N)
-        if tasks:
+        locked = None
+        order = [task.index for task in tasks]
+        if order == _ALL_TASKS:  # every task, in TASK_NAMES order: the arrays as they come
             problem = self._problem(J, kin, tasks, dt)
-            dq, rec = self._resolve(problem, problem.jacobian, problem.factorization)
-            if cfg.joint_limits:
-                dq, locked = self._respect_joint_limits(q, problem, dq)
-            order = [task.index for task in tasks]
-            m[order] = problem.manipulability
-            grad[order] = problem.gradients
-            recon[order] = rec
+            dq, recon = self._resolve(problem, problem.jacobian, problem.factorization)
+            m, grad = problem.manipulability, problem.gradients
+        else:
+            m = np.full(len(TASK_NAMES), np.nan)
+            grad = np.zeros((len(TASK_NAMES), _N))
+            recon = np.zeros(len(TASK_NAMES), dtype=bool)
+            dq = np.zeros(_N)
+            if tasks:
+                problem = self._problem(J, kin, tasks, dt)
+                dq, rec = self._resolve(problem, problem.jacobian, problem.factorization)
+                m[order] = problem.manipulability
+                grad[order] = problem.gradients
+                recon[order] = rec
+        if tasks and cfg.joint_limits:
+            dq, locked = self._respect_joint_limits(q, problem, dq)
+        if locked is None:
+            locked = np.zeros(_N, dtype=bool)
         qd = dq / dt
         scale = 1.0
         if cfg.velocity_limits:
@@ -466,20 +472,24 @@ class StackedTasks:
     cutoff: float
 
     @functools.cached_property
-    def kernel_inputs(self) -> tuple[np.ndarray, ...]:
-        """What _compiled.resolve_factored reads, as arrays: dx (the tasks' changes stacked),
-        guard = [lam, slack, recovery, weight] per task (an unbounded task's slack NaN),
-        the first and last rows of each task, and the gradients.
+    def kernel_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """What _compiled.resolve_factored reads: values = [first row of each task, its
+        past-the-last row, dx (the tasks' changes stacked), lam, slack (NaN for an unbounded
+        task), recovery, weight] as one array (a construction costs more than its contents
+        here), and the gradients (t, 8).
 
         The kernel evaluates :meth:`constraints` and _guard from these, in the same order;
         tests/test_compiled.py checks that it gives the numpy recursion's dq and flags.
         """
-        starts, stops = _block_bounds(_key(self.blocks))
-        slack = [math.nan if x is None else x for x in self.slack]
-        guard = np.array([self.lam, slack, self.recovery, [t.weight for t in self.tasks]],
-                         dtype=float)
-        return (np.concatenate([t.dx for t in self.tasks]), guard, starts, stops,
-                np.ascontiguousarray(self.gradients, dtype=float))
+        values = [b.start for b in self.blocks]
+        values += [b.stop for b in self.blocks]
+        for t in self.tasks:
+            values += t.dx.tolist()
+        values += self.lam
+        values += [math.nan if x is None else x for x in self.slack]
+        values += self.recovery
+        values += [t.weight for t in self.tasks]
+        return np.array(values, dtype=float), np.ascontiguousarray(self.gradients, dtype=float)
 
     def constraints(self, k: int, sensitivity: np.ndarray, higher_change: np.ndarray):
         """Guards on task k's change: (i, weight, c_i, d_i) for the indices it must respect.
@@ -548,9 +558,8 @@ class TpikSolver(DifferentialIkSolver):
         """_resolve_factored in one compiled kernel (the numpy method is its reference)."""
         dq = np.empty(fac.Q.shape[0])
         rec = np.empty(len(problem.tasks), dtype=np.bool_)
-        dx, guard, starts, stops, grads = problem.kernel_inputs
-        _compiled.resolve_factored(fac.L, fac.Linv, fac.Q, dx, guard, starts, stops, grads, dq,
-                                   rec)
+        values, grads = problem.kernel_inputs
+        _compiled.resolve_factored(fac.L, fac.Linv, fac.Q, values, grads, dq, rec)
         return dq, rec
 
     def _resolve_factored(self, problem: StackedTasks, fac: Factorization):
