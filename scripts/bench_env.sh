@@ -10,8 +10,9 @@
 # DIR is a venv of PYTHON that sees PYTHON's own packages (its numpy and numba stay the ones
 # used: the pip constraints pin them) plus pink (PyPI pin-pink), daqp and pinocchio (pin).
 # Neither pink nor pinocchio becomes a dependency of the project. Nothing of ROS is built.
-# Then run, from the repository root:
-#   PYTHONPATH=src/mgaxos_kinematics DIR/bin/python -m mgaxos_kinematics.benchmark
+# Then run, from the repository root, on PYTHON itself:
+#   PYTHONPATH=src/mgaxos_kinematics PYTHON -m mgaxos_kinematics.benchmark --site DIR/lib/...
+# (the last line of this script prints the exact command).
 set -euo pipefail
 
 ROOT="$(CDPATH='' cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd -P)"
@@ -23,14 +24,18 @@ case "$DIR" in
 esac
 "$PYTHON" -c "import numpy" || { echo "error: $PYTHON has no numpy" >&2; exit 2; }
 
-# --system-site-packages gives the base interpreter's packages; when PYTHON is itself a venv,
-# a .pth line adds that venv's site-packages too (a plain path: its own .pth files, such as
-# editable installs, are not run).
-"$PYTHON" -m venv --system-site-packages "$DIR"
-SITE="$("$PYTHON" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
-OWN_SITE="$("$DIR/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
-if [ "$SITE" != "$OWN_SITE" ]; then
-    echo "$SITE" > "$OWN_SITE/zz-mgaxos-bench-parent.pth"
+# A system interpreter's packages (Debian's numpy, numba) come with --system-site-packages;
+# a venv's with a .pth line naming its site-packages (a plain path: its own .pth files, such
+# as editable installs, are not run). Either way pip sees them and installs only what is
+# missing, and the benchmark run on PYTHON with --site DIR/... finds pink's side there.
+if "$PYTHON" -c 'import sys; sys.exit(sys.prefix == sys.base_prefix)'; then
+    "$PYTHON" -m venv --clear "$DIR"
+    OWN_SITE="$("$DIR/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+    "$PYTHON" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])' \
+        > "$OWN_SITE/zz-mgaxos-bench-parent.pth"
+else
+    "$PYTHON" -m venv --clear --system-site-packages "$DIR"
+    OWN_SITE="$("$DIR/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 fi
 
 CONSTRAINTS="$DIR/constraints.txt"
@@ -60,4 +65,5 @@ print(f"== bench_env: numpy {numpy.__version__} (interpreter's own: {want}), "
 if numpy.__version__ != want:
     sys.exit("error: the environment's numpy differs from the interpreter's")
 EOF
-echo "== bench_env: ready: PYTHONPATH=$ROOT/src/mgaxos_kinematics $DIR/bin/python -m mgaxos_kinematics.benchmark"
+echo "== bench_env: ready: PYTHONPATH=$ROOT/src/mgaxos_kinematics $PYTHON" \
+     "-m mgaxos_kinematics.benchmark --site $OWN_SITE"

@@ -1,6 +1,6 @@
 """Benchmark of one control step, beside pink's QP step and pinocchio + DLS, in one run.
 
-    python -m mgaxos_kinematics.benchmark [--steps N] [--rounds R] [--json FILE]
+    python -m mgaxos_kinematics.benchmark [--steps N] [--rounds R] [--json FILE] [--site DIR]
 
 Every case drives the same closed-loop line (Section VII-A style: the handle moves forward at
 5 cm/s into the workspace boundary, restarting every 6 s, so free, transition and
@@ -19,9 +19,11 @@ that the machine's load, which varies on a shared 2-core host, weighs on all of 
 - ``pin+dls``: pinocchio's frame Jacobian and a 6x6 damped least-squares solve.
 
 pink, daqp and pinocchio are optional (never dependencies of this project): without them the
-benchmark says so and times the project's cases (scripts/bench_env.sh makes an environment
-outside the repository that has them). Prints the interpreter, numpy and numba versions, the
-load average before and after, per case the median / p99 / max, and the ratio to pink.
+benchmark says so and times the project's cases. scripts/bench_env.sh installs them outside
+the repository; ``--site DIR`` adds that site-packages directory (with its .pth files) to the
+interpreter the benchmark runs on, so that pink is timed on the very interpreter measured.
+Prints the interpreter, numpy and numba versions, the load average before and after, per case
+the median / p99 / max, and the ratio to pink.
 A figure, not a test.
 """
 
@@ -31,6 +33,7 @@ import argparse
 import json
 import os
 import platform
+import site
 import sys
 import time
 import warnings
@@ -212,9 +215,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=20, help="interleaved rounds")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     ap.add_argument("--numpy-only", action="store_true", help="do not time the numba kernels")
+    ap.add_argument("--site", action="append", default=[],
+                    help="a site-packages directory with pink (from scripts/bench_env.sh)")
     args = ap.parse_args(argv)
     if args.steps < 1 or args.rounds < 1:
         ap.error("--steps and --rounds must be >= 1")
+    for directory in args.site:
+        if not os.path.isdir(directory):
+            ap.error(f"--site {directory}: not a directory")
+        site.addsitedir(directory)  # appended: the interpreter's own numpy stays first
     cases, notes = _cases(args.numpy_only)
     for case in cases.values():  # warm-up: JIT compilation or cache load, first-call costs
         case.run(200, [])
