@@ -10,6 +10,7 @@ of what the guard is fed (StackedTasks) that the kernel does not follow shows up
 from __future__ import annotations
 
 import copy
+import json
 import os
 import subprocess
 import sys
@@ -274,3 +275,20 @@ def test_a_writable_cache_dir_is_numbas_own_choice(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "CACHE numba" in out.stdout
     assert list(tmp_path.rglob("*.nbi"))
+
+
+def test_benchmark_runs_and_reports_every_case(tmp_path, capsys):
+    """The benchmark is a figure, not a test: only that it runs and says what it timed."""
+    from mgaxos_kinematics import benchmark
+
+    out = tmp_path / "bench.json"
+    argv = ["--steps", "20", "--rounds", "2", "--warmup", "2", "--json", str(out)]
+    assert benchmark.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "load average" in printed and "numpy " + np.__version__ in printed
+    report = json.loads(out.read_text())
+    assert report["tpik numpy"]["median_us"] > 0 and len(report["load_before"]) == 3
+    assert ("tpik" in report) == _compiled.AVAILABLE
+    assert ("pink" in report) or "pink not timed" in printed
+    with pytest.raises(SystemExit):
+        benchmark.main(["--site", str(tmp_path / "missing")])

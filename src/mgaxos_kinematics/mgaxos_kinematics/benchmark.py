@@ -1,6 +1,7 @@
 """Benchmark of one control step, beside pink's QP step and pinocchio + DLS, in one run.
 
     python -m mgaxos_kinematics.benchmark [--steps N] [--rounds R] [--json FILE] [--site DIR]
+                                          [--warmup N] [--numpy-only]
 
 Every case drives the same closed-loop line (Section VII-A style: the handle moves forward at
 5 cm/s into the workspace boundary, restarting every 6 s, so free, transition and
@@ -213,20 +214,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=6000, help="timed steps per case")
     ap.add_argument("--rounds", type=int, default=20, help="interleaved rounds")
+    ap.add_argument("--warmup", type=int, default=200, help="untimed steps per case first")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     ap.add_argument("--numpy-only", action="store_true", help="do not time the numba kernels")
     ap.add_argument("--site", action="append", default=[],
                     help="a site-packages directory with pink (from scripts/bench_env.sh)")
     args = ap.parse_args(argv)
-    if args.steps < 1 or args.rounds < 1:
-        ap.error("--steps and --rounds must be >= 1")
+    if args.steps < 1 or args.rounds < 1 or args.warmup < 0:
+        ap.error("--steps and --rounds must be >= 1, --warmup >= 0")
     for directory in args.site:
         if not os.path.isdir(directory):
             ap.error(f"--site {directory}: not a directory")
         site.addsitedir(directory)  # appended: the interpreter's own numpy stays first
     cases, notes = _cases(args.numpy_only)
     for case in cases.values():  # warm-up: JIT compilation or cache load, first-call costs
-        case.run(200, [])
+        case.run(args.warmup, [])
     report: dict = {**_versions(), "steps": args.steps, "rounds": args.rounds,
                     "load_before": os.getloadavg()}
     times: dict[str, list[float]] = {name: [] for name in cases}
