@@ -471,12 +471,11 @@ class StackedTasks:
     recovery: list[float]  # increase of each index required this step (below its bound)
     cutoff: float
 
-    @functools.cached_property
     def kernel_inputs(self) -> tuple[np.ndarray, np.ndarray]:
         """What _compiled.resolve_factored reads: values = [first row of each task, its
         past-the-last row, dx (the tasks' changes stacked), lam, slack (NaN for an unbounded
         task), recovery, weight] as one array (a construction costs more than its contents
-        here), and the gradients (t, 8).
+        here), and the gradients (t, 8). Built at each call, from the fields as they are.
 
         The kernel evaluates :meth:`constraints` and _guard from these, in the same order;
         tests/test_compiled.py checks that it gives the numpy recursion's dq and flags.
@@ -558,7 +557,7 @@ class TpikSolver(DifferentialIkSolver):
         """_resolve_factored in one compiled kernel (the numpy method is its reference)."""
         dq = np.empty(fac.Q.shape[0])
         rec = np.empty(len(problem.tasks), dtype=np.bool_)
-        values, grads = problem.kernel_inputs
+        values, grads = problem.kernel_inputs()
         _compiled.resolve_factored(fac.L, fac.Linv, fac.Q, values, grads, dq, rec)
         return dq, rec
 
