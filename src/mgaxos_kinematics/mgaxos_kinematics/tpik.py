@@ -29,17 +29,18 @@ Units: radians, metres, seconds; all vectors in the base frame 0.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import so3
+from . import _compiled, so3
 from .manipulability import (
     Factorization,
+    factor_with_indices,
     factorize,
-    projected_manipulabilities,
     task_manipulabilities,
 )
 from .model import TASK_ROWS, ExoskeletonModel, KinematicsBatch, as_configuration
@@ -58,6 +59,21 @@ __all__ = [
 
 _N = 8
 _ALL_ROWS = list(range(8))
+_TASK_INDEX = {name: i for i, name in enumerate(TASK_NAMES)}
+_ALL_TASKS = list(range(len(TASK_NAMES)))
+
+
+@functools.lru_cache(maxsize=64)
+def _stacking(names: tuple[str, ...]) -> tuple[list[slice], list[int], bool]:
+    """Rows of each active task in the stack, the stacked rows of the 8x8 Jacobian, and
+    whether they are all of them in order (then the Jacobian is used as it is)."""
+    blocks, rows, start = [], [], 0
+    for name in names:
+        n = TASK_DIMS[name]
+        blocks.append(slice(start, start + n))
+        rows.extend(range(TASK_ROWS[name].start, TASK_ROWS[name].stop))
+        start += n
+    return blocks, rows, rows == _ALL_ROWS
 
 
 def reconstruction_weight(m: float, bound: float, width: float) -> float:
@@ -269,7 +285,7 @@ class DifferentialIkSolver:
         kin = self.model.evaluate(q[None])
         res = self._solve(q, kin, targets, dt)
         self._last_qd = res.joint_velocities if res.ok else None
-        if not np.isfinite(res.joint_velocities).all():
+        if not all(map(math.isfinite, res.joint_velocities.tolist())):
             res = TpikResult.refusal("non-finite joint velocity computed; holding")
         res.solve_time = time.perf_counter() - t0
         return res
@@ -280,60 +296,66 @@ class DifferentialIkSolver:
         K = cfg.gain
         errors: dict[str, np.ndarray] = {}
         tasks: list[_Task] = []
-        weights = np.zeros(len(TASK_NAMES))
-        sew_defined = bool(np.isfinite(kin.sew_angle[0]))
+        weights = [0.0] * len(TASK_NAMES)
+        phi = float(kin.sew_angle[0])
+        sew_defined = math.isfinite(phi)
         for name in cfg.priority:
-            i = TASK_NAMES.index(name)
+            weight = 1.0
             if name == "scapula" and targets.scapula is not None:
-                err = np.array([targets.scapula - q[0]])
-                rate = np.array([targets.scapula_rate])
-                weight = 1.0
+                e = targets.scapula - float(q[0])
+                err = np.array([e])
+                dx = np.array([(targets.scapula_rate + K * e) * dt])
             elif name == "position" and targets.handle_position is not None:
                 err = targets.handle_position - kin.handle_position[0]
-                rate = targets.handle_linear_velocity
-                weight = 1.0
+                dx = (targets.handle_linear_velocity + K * err) * dt
             elif name == "rotation" and targets.handle_rotation is not None:
                 err = so3.rotation_error(targets.handle_rotation, kin.handle_rotation[0])
-                rate = targets.handle_angular_velocity
-                weight = 1.0
+                dx = (targets.handle_angular_velocity + K * err) * dt
             elif name == "sew" and targets.sew_angle is not None:
                 if not sew_defined:
                     continue
-                err = np.array([so3.wrap_angle(targets.sew_angle - kin.sew_angle[0])])
-                rate = np.array([targets.sew_rate])
+                e = so3.wrap_angle(targets.sew_angle - phi)
+                err = np.array([e])
                 cond = min(float(kin.arm_bend[0]), float(kin.reference_clearance[0]))
                 weight = _fade(cond, *cfg.sew_fade)
                 if weight <= 0.0:
                     errors[name] = err
                     continue
+                dx = np.array([(targets.sew_rate + K * e) * dt])
             else:
                 continue
+            i = _TASK_INDEX[name]
             errors[name] = err
             weights[i] = weight
-            tasks.append(
-                _Task(name, i, TASK_ROWS[name], (rate + K * err) * dt, weight,
-                      cfg.manipulability_bounds[i], cfg.transition_bounds[i])
-            )
-        return tasks, errors, weights, sew_defined
+            tasks.append(_Task(name, i, TASK_ROWS[name], dx, weight,
+                               cfg.manipulability_bounds[i], cfg.transition_bounds[i]))
+        return tasks, errors, np.array(weights), sew_defined
 
     def _solve(self, q, kin, targets, dt) -> TpikResult:
         cfg = self.config
         J = kin.jacobian[0]
         tasks, errors, weights, sew_defined = self._tasks(q, kin, targets, dt)
-        m = np.full(len(TASK_NAMES), np.nan)
-        grad = np.zeros((len(TASK_NAMES), _N))
-        recon = np.zeros(len(TASK_NAMES), dtype=bool)
-        locked = np.zeros(_N, dtype=bool)
-        dq = np.zeros(_N)
-        if tasks:
+        locked = None
+        order = [task.index for task in tasks]
+        if order == _ALL_TASKS:  # every task, in TASK_NAMES order: the arrays as they come
             problem = self._problem(J, kin, tasks, dt)
-            dq, rec = self._resolve(problem, problem.jacobian, problem.factorization)
-            if cfg.joint_limits:
-                dq, locked = self._respect_joint_limits(q, problem, dq)
-            for k, task in enumerate(tasks):
-                m[task.index] = problem.manipulability[k]
-                grad[task.index] = problem.gradients[k]
-                recon[task.index] = rec[k]
+            dq, recon = self._resolve(problem, problem.jacobian, problem.factorization)
+            m, grad = problem.manipulability, problem.gradients
+        else:
+            m = np.full(len(TASK_NAMES), np.nan)
+            grad = np.zeros((len(TASK_NAMES), _N))
+            recon = np.zeros(len(TASK_NAMES), dtype=bool)
+            dq = np.zeros(_N)
+            if tasks:
+                problem = self._problem(J, kin, tasks, dt)
+                dq, rec = self._resolve(problem, problem.jacobian, problem.factorization)
+                m[order] = problem.manipulability
+                grad[order] = problem.gradients
+                recon[order] = rec
+        if tasks and cfg.joint_limits:
+            dq, locked = self._respect_joint_limits(q, problem, dq)
+        if locked is None:
+            locked = np.zeros(_N, dtype=bool)
         qd = dq / dt
         scale = 1.0
         if cfg.velocity_limits:
@@ -341,9 +363,10 @@ class DifferentialIkSolver:
             if peak > 1.0:
                 scale = 1.0 / peak
                 qd = qd * scale
-        norms = np.full(len(TASK_NAMES), np.nan)
+        norms = [math.nan] * len(TASK_NAMES)
         for name, err in errors.items():
-            norms[TASK_NAMES.index(name)] = math.sqrt(float(err @ err))
+            norms[_TASK_INDEX[name]] = math.sqrt(float(err @ err))
+        norms = np.array(norms)
         return TpikResult(
             joint_velocities=qd,
             manipulability=m,
@@ -360,13 +383,7 @@ class DifferentialIkSolver:
     def _problem(self, J, kin, tasks, dt: float) -> StackedTasks:
         """Stack the active rows, and compute every m_i, dm_i/dq and reconstruction weight."""
         cfg = self.config
-        blocks, rows, start = [], [], 0
-        for t in tasks:
-            n = TASK_DIMS[t.name]
-            blocks.append(slice(start, start + n))
-            rows.extend(range(t.rows.start, t.rows.stop))
-            start += n
-        every_row = rows == _ALL_ROWS
+        blocks, rows, every_row = _stacking(tuple([t.name for t in tasks]))
         Ja = J if every_row else J[rows]
         bounded = cfg.reconstruction and any(t.bound > 0.0 for t in tasks)
         # The bound of a task that is fading out (the SEW task as phi becomes undefined) is not
@@ -375,11 +392,12 @@ class DifferentialIkSolver:
         dJ = None
         if bounded:
             dJ = self.model.jacobian_derivative(kin)
-            dJ = dJ if every_row else dJ[:, rows]
-        fac = factorize(Ja, blocks, cfg.singular_value_cutoff, self.model.compiled)
+            dJ = dJ if every_row else np.ascontiguousarray(dJ[:, rows])
         if cfg.manipulability_source == "projected":
-            m, grads = projected_manipulabilities(fac, dJ, blocks, self.model.compiled)
+            fac, m, grads = factor_with_indices(Ja, dJ, blocks, cfg.singular_value_cutoff,
+                                                self.model.compiled)
         else:
+            fac = factorize(Ja, blocks, cfg.singular_value_cutoff, self.model.compiled)
             m, grads = task_manipulabilities(Ja, dJ, blocks)
         # Anticipation: an index falling fast (at the rate of the last commanded motion, which
         # a lagging servo keeps executing for a while) is guarded as if it were already where
@@ -411,6 +429,9 @@ class DifferentialIkSolver:
         of the margin): moving it up to the stop would be motion no reconstruction guard sees.
         """
         lim = self.model.limits
+        if self.model.compiled and not _compiled.passes_a_stop(q, dq, lim.safe_lower,
+                                                               lim.safe_upper):
+            return dq, np.zeros(_N, dtype=bool)  # the check below, in one call
         room_up = np.maximum(lim.safe_upper - q, 0.0)  # how far each joint may still move
         room_down = np.minimum(lim.safe_lower - q, 0.0)
         locked = np.zeros(_N, dtype=bool)
@@ -449,6 +470,25 @@ class StackedTasks:
     slack: list[float | None]  # m_i - FLOOR_FRACTION m_bar_i, None for an unbounded task
     recovery: list[float]  # increase of each index required this step (below its bound)
     cutoff: float
+
+    def kernel_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """What _compiled.resolve_factored reads: values = [first row of each task, its
+        past-the-last row, dx (the tasks' changes stacked), lam, slack (NaN for an unbounded
+        task), recovery, weight] as one array (a construction costs more than its contents
+        here), and the gradients (t, 8). Built at each call, from the fields as they are.
+
+        The kernel evaluates :meth:`constraints` and _guard from these, in the same order;
+        tests/test_compiled.py checks that it gives the numpy recursion's dq and flags.
+        """
+        values = [b.start for b in self.blocks]
+        values += [b.stop for b in self.blocks]
+        for t in self.tasks:
+            values += t.dx.tolist()
+        values += self.lam
+        values += [math.nan if x is None else x for x in self.slack]
+        values += self.recovery
+        values += [t.weight for t in self.tasks]
+        return np.array(values, dtype=float), np.ascontiguousarray(self.gradients, dtype=float)
 
     def constraints(self, k: int, sensitivity: np.ndarray, higher_change: np.ndarray):
         """Guards on task k's change: (i, weight, c_i, d_i) for the indices it must respect.
@@ -489,7 +529,7 @@ def _guard(r: np.ndarray, weight: float, constraints, own: int) -> tuple[np.ndar
         change = d + weight * float(c @ r)
         if change < 0.0:
             cc = float(c @ c)  # only when needed: this loop runs on the hot path
-            if cc > 0.0:
+            if cc > _compiled.NEGLIGIBLE_SENSITIVITY2:  # else c is round-off: m_i ignores r
                 r = r - (lam * change / (weight * cc)) * c
                 own_active = own_active or i == own
     return r, own_active
@@ -506,9 +546,20 @@ class TpikSolver(DifferentialIkSolver):
     """
 
     def _resolve(self, problem: StackedTasks, J, fac: Factorization):
-        if fac.full_rank:
-            return self._resolve_factored(problem, fac)
-        return self._resolve_recursive(problem, J)
+        if not fac.full_rank:
+            return self._resolve_recursive(problem, J)
+        if self.model.compiled:
+            return self._resolve_compiled(problem, fac)
+        return self._resolve_factored(problem, fac)
+
+    @staticmethod
+    def _resolve_compiled(problem: StackedTasks, fac: Factorization):
+        """_resolve_factored in one compiled kernel (the numpy method is its reference)."""
+        dq = np.empty(fac.Q.shape[0])
+        rec = np.empty(len(problem.tasks), dtype=np.bool_)
+        values, grads = problem.kernel_inputs()
+        _compiled.resolve_factored(fac.L, fac.Linv, fac.Q, values, grads, dq, rec)
+        return dq, rec
 
     def _resolve_factored(self, problem: StackedTasks, fac: Factorization):
         """Eq. (9) from the factorization: y_i = L_ii^-1 (dx_i - sum_{s<i} L_is y_s)."""
