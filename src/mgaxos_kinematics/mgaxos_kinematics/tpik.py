@@ -43,6 +43,7 @@ from .manipulability import (
     task_manipulabilities,
 )
 from .model import TASK_ROWS, ExoskeletonModel, KinematicsBatch, as_configuration
+from .servo_model import ServoLag, validate_servo_lag
 from .tasks import TASK_DIMS, TASK_NAMES, InvalidTargets, TaskTargets
 
 __all__ = [
@@ -73,6 +74,17 @@ def reconstruction_weight(m: float, bound: float, width: float) -> float:
 #: order): the hard floor that makes every active manipulability constraint the highest
 #: priority, as the paper describes, while leaving tasks free above it.
 FLOOR_FRACTION = 0.99
+
+
+#: Fraction of an index's distance to its floor that one step may use up (a discrete-time
+#: barrier): the floors are first-order predictions, so the step onto a floor must land
+#: short of it for the second-order error not to carry the index past it.
+FLOOR_APPROACH = 0.9
+
+
+def _floor_slack(distance: float) -> float:
+    """What one step may take off an index ``distance`` above its floor (all of a deficit)."""
+    return FLOOR_APPROACH * distance if distance > 0.0 else distance
 
 
 def _fade(x: float, low: float, high: float) -> float:
@@ -116,9 +128,15 @@ class TpikConfig:
             low, fully on above high, smoothly in between.
         bound_recovery_gain: rate [1/s] at which an index that discretization left below its
             bound is driven back to it (the same role as ``gain`` for the task errors).
-        anticipation: look-ahead [s] of the reconstruction: an index falling at the rate of
-            the last commanded motion is guarded as if it had fallen for this long already,
-            so that a servo that lags its commands cannot carry it through the bound.
+        anticipation: look-ahead [s] for servo lag and delays that are NOT modelled below:
+            an index falling at the rate of the last commanded motion is guarded as if it
+            had fallen for this long already.
+        servo_time_constant: time constant tau [s] of the joint velocity servo the commands
+            go to, in [0, 1] (0: it follows at once), from its datasheet or identified
+            (servo_model.py). The guard then protects the index the arm would come to rest
+            at, m_i + dm_i/dq . (the motion the servo still carries), instead of m_i.
+        servo_max_acceleration: the servo's acceleration limit [rad/s^2]: None (unlimited),
+            one value or 8 (joint order), each finite and > 0.
         joint_limits: enforce joint position limits (the model's JointLimits).
         velocity_limits: scale joint velocities to the model's limits.
     """
@@ -134,6 +152,8 @@ class TpikConfig:
     sew_fade: tuple[float, float] = (0.03, 0.06)
     bound_recovery_gain: float = 30.0
     anticipation: float = 0.03
+    servo_time_constant: float = 0.0
+    servo_max_acceleration: float | tuple[float, ...] | None = None
     joint_limits: bool = True
     velocity_limits: bool = True
 
@@ -146,6 +166,9 @@ class TpikConfig:
             raise ValueError("bound_recovery_gain must be finite and >= 0")
         if not (math.isfinite(self.anticipation) and 0.0 <= self.anticipation <= 1.0):
             raise ValueError("anticipation must be in [0, 1] s")
+        tau, acc = validate_servo_lag(self.servo_time_constant, self.servo_max_acceleration)
+        object.__setattr__(self, "servo_time_constant", tau)
+        object.__setattr__(self, "servo_max_acceleration", acc)
         prio = tuple(self.priority)
         if len(set(prio)) != len(prio) or not set(prio) <= set(TASK_NAMES):
             raise ValueError(f"priority must be distinct names from {TASK_NAMES}, got {prio}")
@@ -240,10 +263,48 @@ class DifferentialIkSolver:
         self.model = model
         self.config = config if config is not None else TpikConfig()
         self._last_qd: np.ndarray | None = None  # last commanded joint velocity [rad/s]
+        self._set_servo()
+
+    def _set_servo(self) -> None:
+        cfg = self.config
+        self._servo = ServoLag(cfg.servo_time_constant, cfg.servo_max_acceleration)
+        # The servo's predicted velocity at the next step [rad/s] (at rest at the start).
+        self._servo_v = np.zeros(_N)
+        self._carried: np.ndarray | None = None  # what the servo carries, this step [rad]
+        self._rest: tuple | None = None  # (task indices, rest indices) of this step
+        self._memory: tuple | None = None  # (task indices, predicted next rest indices)
 
     def reconfigure(self, **changes) -> None:
         """Replace settings atomically: either all ``changes`` apply or none (ValueError)."""
+        servo = (self.config.servo_time_constant, self.config.servo_max_acceleration)
         self.config = replace(self.config, **changes)
+        self._memory = None
+        if (self.config.servo_time_constant, self.config.servo_max_acceleration) != servo:
+            v = self._servo_v
+            self._set_servo()
+            self._servo_v = v
+
+    @property
+    def predicted_servo_velocity(self) -> np.ndarray:
+        """The servo's joint velocities [rad/s] at the next step as this solver predicts them
+        from the commands sent (zeros for an ideal servo, TpikConfig.servo_time_constant 0
+        and no acceleration limit)."""
+        return self._servo_v.copy()
+
+    def note_command(self, joint_velocities, dt: float | None = None) -> None:
+        """Tell the solver that ``joint_velocities`` [rad/s] went to the servo for ``dt`` [s]
+        (default config.dt) instead of its last result (a hold that sent zero, a stop): its
+        model of the servo's lag and its anticipation then start from what was sent."""
+        qd = np.asarray(joint_velocities, dtype=float)
+        if qd.shape != (_N,) or not np.isfinite(qd).all():
+            raise ValueError(f"joint_velocities must be {_N} finite numbers [rad/s]")
+        dt = self.config.dt if dt is None else float(dt)
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be finite and > 0 s, got {dt}")
+        self._last_qd = qd.copy() if qd.any() else None
+        self._memory = None
+        if self._servo.lags:
+            self._servo_v = self._servo.next_velocity(self._servo_v, qd, dt)
 
     # -- the step ------------------------------------------------------------------------
     def step(self, q, targets: TaskTargets, dt: float | None = None) -> TpikResult:
@@ -262,17 +323,28 @@ class DifferentialIkSolver:
                 raise ValueError(f"dt must be finite and > 0 s, got {dt}")
         except (ValueError, TypeError, AttributeError) as exc:
             res = TpikResult.refusal(str(exc))
+            self._last_qd = self._memory = None
+            self._servo_sent(res.joint_velocities, cfg.dt)
             res.solve_time = time.perf_counter() - t0
-            self._last_qd = None
             return res
 
         kin = self.model.evaluate(q[None])
+        servo = self._servo
+        self._carried = servo.carried(self._servo_v) if servo.lags else None
         res = self._solve(q, kin, targets, dt)
         self._last_qd = res.joint_velocities if res.ok else None
         if not np.isfinite(res.joint_velocities).all():
             res = TpikResult.refusal("non-finite joint velocity computed; holding")
+        if not res.ok:
+            self._last_qd = self._memory = None
+        self._servo_sent(res.joint_velocities, dt)
         res.solve_time = time.perf_counter() - t0
         return res
+
+    def _servo_sent(self, qd: np.ndarray, dt: float) -> None:
+        """Advance the model of the servo by one period with the command ``qd`` [rad/s]."""
+        if self._servo.lags:
+            self._servo_v = self._servo.next_velocity(self._servo_v, qd, dt)
 
     def _tasks(self, q, kin: KinematicsBatch, targets: TaskTargets, dt: float):
         """Active tasks in priority order with their closed-loop changes, and the errors."""
@@ -317,7 +389,6 @@ class DifferentialIkSolver:
         return tasks, errors, weights, sew_defined
 
     def _solve(self, q, kin, targets, dt) -> TpikResult:
-        cfg = self.config
         J = kin.jacobian[0]
         tasks, errors, weights, sew_defined = self._tasks(q, kin, targets, dt)
         m = np.full(len(TASK_NAMES), np.nan)
@@ -325,22 +396,18 @@ class DifferentialIkSolver:
         recon = np.zeros(len(TASK_NAMES), dtype=bool)
         locked = np.zeros(_N, dtype=bool)
         dq = np.zeros(_N)
-        if tasks:
+        scale = 1.0
+        if not tasks:
+            self._memory = None
+        else:
             problem = self._problem(J, kin, tasks, dt)
-            dq, rec = self._resolve(problem, problem.jacobian, problem.factorization)
-            if cfg.joint_limits:
-                dq, locked = self._respect_joint_limits(q, problem, dq)
+            dq, rec, locked, scale = self._limited(q, problem, dt)
+            self._remember(problem, dq)
             for k, task in enumerate(tasks):
                 m[task.index] = problem.manipulability[k]
                 grad[task.index] = problem.gradients[k]
                 recon[task.index] = rec[k]
         qd = dq / dt
-        scale = 1.0
-        if cfg.velocity_limits:
-            peak = float((np.abs(qd) / self.model.limits.max_velocity).max())
-            if peak > 1.0:
-                scale = 1.0 / peak
-                qd = qd * scale
         norms = np.full(len(TASK_NAMES), np.nan)
         for name, err in errors.items():
             norms[TASK_NAMES.index(name)] = math.sqrt(float(err @ err))
@@ -356,6 +423,22 @@ class DifferentialIkSolver:
             joint_limited=locked,
             sew_defined=sew_defined,
         )
+
+    def _limited(self, q, problem: StackedTasks, dt: float):
+        """The joint change within the joint and velocity limits: (dq, reconstructing,
+        locked joints, the factor the velocity limits scaled it by)."""
+        cfg = self.config
+        dq, rec = self._resolve(problem, problem.jacobian, problem.factorization)
+        locked = np.zeros(_N, dtype=bool)
+        if cfg.joint_limits:
+            dq, locked = self._respect_joint_limits(q, problem, dq)
+        if not cfg.velocity_limits:
+            return dq, rec, locked, 1.0
+        step_max = self.model.limits.max_velocity * dt
+        peak = float((np.abs(dq) / step_max).max())
+        if peak <= 1.0:
+            return dq, rec, locked, 1.0
+        return dq / peak, rec, locked, 1.0 / peak
 
     def _problem(self, J, kin, tasks, dt: float) -> StackedTasks:
         """Stack the active rows, and compute every m_i, dm_i/dq and reconstruction weight."""
@@ -381,27 +464,56 @@ class DifferentialIkSolver:
             m, grads = projected_manipulabilities(fac, dJ, blocks, self.model.compiled)
         else:
             m, grads = task_manipulabilities(Ja, dJ, blocks)
-        # Anticipation: an index falling fast (at the rate of the last commanded motion, which
-        # a lagging servo keeps executing for a while) is guarded as if it were already where
-        # it will be after `anticipation` seconds.
-        m_eff = m
+        # The rest index: with a lagging servo, the index the arm comes to rest at if commanded
+        # zero now, rest = m + dm/dq . carried. It changes by exactly dm/dq . dq per step
+        # (servo_model.py), so guarding it instead of m (m_rest: the lower of the two) keeps
+        # the index above its floor when the servo coasts on (every joint locked, say).
+        rest = m_rest = m
+        if self._carried is not None:
+            rest = m + grads @ self._carried
+            m_rest = np.minimum(rest, m)
+        # Drift: by how much the rest index fell below its first-order prediction over the
+        # last step (curvature along the motion, the servo off its command): the same drift
+        # is expected again this step, and guarded against.
+        drift = self._drift(tasks, rest) if bounded else None
+        m_next = m_rest if drift is None else m_rest + drift
+        # Anticipation of unmodelled lag: an index falling at the rate of the last commanded
+        # motion is guarded as if it were already where it will be after `anticipation` s.
+        m_eff = m_next
         if cfg.anticipation > 0.0 and self._last_qd is not None:
-            m_eff = m + np.minimum(grads @ self._last_qd, 0.0) * cfg.anticipation
+            m_eff = m_next + np.minimum(grads @ self._last_qd, 0.0) * cfg.anticipation
         lam = [
             reconstruction_weight(float(m_eff[k]), t.bound, t.width) if enforced[k] else 0.0
             for k, t in enumerate(tasks)
         ]
         slack = [
-            float(m_eff[k]) - FLOOR_FRACTION * t.bound if enforced[k] else None
+            _floor_slack(float(m_eff[k]) - FLOOR_FRACTION * t.bound) if enforced[k] else None
             for k, t in enumerate(tasks)
         ]
         # Closed loop on the bound, like the task errors: an index that discretization left
         # below its bound is driven back at the rate bound_recovery_gain.
         kdt = cfg.bound_recovery_gain * dt
-        recovery = [kdt * max(0.0, t.bound - float(m[k])) if lam[k] > 0.0 else 0.0
-                    for k, t in enumerate(tasks)]
+        recovery = [
+            kdt * max(0.0, t.bound - float(m_rest[k])) - (0.0 if drift is None else drift[k])
+            if lam[k] > 0.0 else 0.0
+            for k, t in enumerate(tasks)
+        ]
+        self._rest = (tuple(t.index for t in tasks), rest) if bounded else None
         return StackedTasks(tasks, Ja, blocks, fac, m, grads, lam, slack, recovery,
                             cfg.singular_value_cutoff)
+
+    def _drift(self, tasks, rest: np.ndarray) -> np.ndarray | None:
+        """min(0, rest index now - (rest index a step ago + its predicted change)) per task,
+        when the same tasks ran the step before (see _remember); None otherwise."""
+        memory = self._memory
+        if memory is None or memory[0] != tuple(t.index for t in tasks):
+            return None
+        return np.minimum(rest - memory[1], 0.0)
+
+    def _remember(self, problem: StackedTasks, dq: np.ndarray) -> None:
+        """Keep this step's rest indices plus the change its joint change dq predicts."""
+        rest = self._rest
+        self._memory = None if rest is None else (rest[0], rest[1] + problem.gradients @ dq)
 
     # -- joint limits --------------------------------------------------------------------
     def _respect_joint_limits(self, q, problem: StackedTasks, dq):
@@ -409,10 +521,15 @@ class DifferentialIkSolver:
 
         A locked joint stops where it is (it may come to rest up to one step of travel short
         of the margin): moving it up to the stop would be motion no reconstruction guard sees.
+        With a lagging servo, the motion it still carries toward a stop counts as travel.
         """
         lim = self.model.limits
-        room_up = np.maximum(lim.safe_upper - q, 0.0)  # how far each joint may still move
-        room_down = np.minimum(lim.safe_lower - q, 0.0)
+        up, down = lim.safe_upper - q, lim.safe_lower - q
+        if self._carried is not None:
+            up = up - np.maximum(self._carried, 0.0)
+            down = down - np.minimum(self._carried, 0.0)
+        room_up = np.maximum(up, 0.0)  # how far each joint may still move
+        room_down = np.minimum(down, 0.0)
         locked = np.zeros(_N, dtype=bool)
         if not ((dq > room_up) | (dq < room_down)).any():
             return dq, locked

@@ -1,0 +1,185 @@
+"""The solver's model of a lagging servo (mgaxos_kinematics.servo_model, issue 12 part 2).
+
+The guard protects the index the arm comes to rest at, m + dm/dq . carried(v); these tests
+check that the model behind it is the servo simulator's (velocities step by step, the carried
+motion, the identity "command dq then zero moves dq + carried" the guard relies on), that bad
+settings are refused by name, and that a 20 ms servo pushed into the workspace boundary keeps
+the index above 0.98 of its bound in closed loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import COMFORT_DEG, paper_model
+
+from mgaxos_kinematics.servo_model import ServoLag
+from mgaxos_kinematics.tasks import TaskTargets
+from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
+from mgaxos_servo_sim.servo import ServoConfig, ServoSimulator
+
+MODEL = paper_model()
+LIM = MODEL.limits
+DT = 0.01
+# (time constant [s], acceleration limit [rad/s^2]): the campaign's lagging servos and more
+SERVOS = [(0.005, None), (0.02, None), (0.005, 50.0), (0.0, 20.0), (0.02, (5.0,) * 4 + (80.0,) * 4)]
+MID = 0.5 * (LIM.lower + LIM.upper)
+
+
+def _simulator(tau, acc, rate_hz=1000.0):
+    return ServoSimulator(LIM, ServoConfig(rate_hz=rate_hz, time_constant=tau,
+                                           max_acceleration=acc), MID)
+
+
+@pytest.mark.parametrize("tau, acc", SERVOS)
+def test_predicted_velocity_and_motion_match_the_servo_simulator(tau, acc):
+    """Random commands: each period, the model's next velocity and displacement are the
+    simulator's (clear of the hard stops), at any internal rate of the simulator."""
+    rng = np.random.default_rng(3)
+    lag = ServoLag(tau, acc)
+    for rate in (500.0, 2000.0):
+        sim = _simulator(tau, acc, rate)
+        v = np.zeros(8)
+        for _ in range(40):
+            u = rng.uniform(-0.3, 0.3, 8) * LIM.max_velocity
+            before = sim.state()
+            sim.command(u)
+            after = sim.advance(DT)
+            v, dq = lag.response(v, u, DT)
+            np.testing.assert_allclose(v, after.true_velocity, atol=1e-9)
+            np.testing.assert_allclose(dq, after.true_position - before.true_position, atol=1e-9)
+
+
+@pytest.mark.parametrize("tau, acc", SERVOS)
+def test_carried_motion_is_where_the_servo_comes_to_rest(tau, acc):
+    rng = np.random.default_rng(4)
+    lag = ServoLag(tau, acc)
+    sim = _simulator(tau, acc)
+    sim.command(rng.uniform(-0.5, 0.5, 8) * LIM.max_velocity)
+    moving = sim.advance(0.03)
+    sim.command(np.zeros(8))
+    rest = sim.advance(2.0)
+    assert np.abs(rest.true_velocity).max() < 1e-12
+    np.testing.assert_allclose(lag.carried(moving.true_velocity),
+                               rest.true_position - moving.true_position, atol=1e-9)
+
+
+@pytest.mark.parametrize("tau", [0.005, 0.02])
+def test_a_first_order_servo_moves_exactly_dq_plus_what_it_carries(tau):
+    """The identity behind the rest index: commanding dq over one period and zero afterwards
+    moves the joints by dq + carried(v), whatever dq (so the rest index changes by exactly
+    dm/dq . dq per step, and a step that locks every joint keeps it)."""
+    rng = np.random.default_rng(5)
+    lag = ServoLag(tau)
+    for _ in range(5):
+        sim = _simulator(tau, None)
+        sim.command(rng.uniform(-0.5, 0.5, 8) * LIM.max_velocity)
+        start = sim.advance(0.05)
+        u = rng.uniform(-0.5, 0.5, 8) * LIM.max_velocity
+        sim.command(u)
+        sim.advance(DT)
+        sim.command(np.zeros(8))
+        rest = sim.advance(3.0)
+        np.testing.assert_allclose(rest.true_position - start.true_position,
+                                   u * DT + lag.carried(start.true_velocity), atol=1e-9)
+
+
+def test_an_ideal_servo_carries_nothing():
+    lag = ServoLag()
+    assert not lag.lags
+    v = np.linspace(-1.0, 1.0, 8)
+    np.testing.assert_array_equal(lag.carried(v), 0.0)
+    solver = TpikSolver(MODEL)
+    np.testing.assert_array_equal(solver.predicted_servo_velocity, 0.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"servo_time_constant": -0.01}, "servo_time_constant"),
+        ({"servo_time_constant": math.nan}, "servo_time_constant"),
+        ({"servo_time_constant": math.inf}, "servo_time_constant"),
+        ({"servo_time_constant": 2.0}, "servo_time_constant"),
+        ({"servo_time_constant": "fast"}, "servo_time_constant"),
+        ({"servo_max_acceleration": 0.0}, "servo_max_acceleration"),
+        ({"servo_max_acceleration": -50.0}, "servo_max_acceleration"),
+        ({"servo_max_acceleration": math.nan}, "servo_max_acceleration"),
+        ({"servo_max_acceleration": (50.0, 50.0)}, "servo_max_acceleration"),
+        ({"servo_max_acceleration": "a lot"}, "servo_max_acceleration"),
+    ],
+)
+def test_bad_servo_settings_are_refused_by_name(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        TpikConfig(**kwargs)
+
+
+def test_servo_settings_are_normalised():
+    cfg = TpikConfig(servo_time_constant=0.02, servo_max_acceleration=[50] * 8)
+    assert cfg.servo_max_acceleration == (50.0,) * 8
+    assert TpikConfig(servo_max_acceleration=np.float64(30.0)).servo_max_acceleration == 30.0
+    hash(cfg)  # still a frozen, hashable config
+
+
+def _push(solver, sim, speed, direction, steps):
+    """Closed loop: the handle commanded into the workspace boundary, the solver fed the
+    servo's measured positions; returns the worst m2 / m_bar2 once armed and the largest
+    difference between the solver's predicted and the servo's actual velocities."""
+    q = sim.state().position
+    fk = MODEL.forward(q)
+    t0 = TaskTargets(scapula=q[0], handle_position=fk.handle_position,
+                     handle_rotation=fk.handle_rotation, sew_angle=MODEL.sew_angle(q))
+    v = speed * np.asarray(direction, float) / np.linalg.norm(direction)
+    bound = solver.config.manipulability_bounds[1]
+    worst, armed, mismatch = np.inf, False, 0.0
+    for k in range(steps):
+        st = sim.state()
+        mismatch = max(mismatch, float(np.abs(solver.predicted_servo_velocity
+                                              - st.true_velocity).max()))
+        res = solver.step(st.position, replace(
+            t0, handle_position=t0.handle_position + v * k * DT, handle_linear_velocity=v))
+        assert res.ok, res.error
+        ratio = res.manipulability[1] / bound
+        armed = armed or ratio >= 1.0
+        worst = min(worst, ratio) if armed else worst
+        sim.command(res.joint_velocities, st.time)
+        sim.advance(DT)
+    return worst, mismatch
+
+
+@pytest.mark.parametrize("speed, direction", [(0.2, (1, -1, 0)), (0.5, (0, -1, 0))])
+def test_a_servo_lagging_20ms_through_a_boundary_push_keeps_the_bound(speed, direction):
+    q = np.deg2rad(COMFORT_DEG)
+    solver = TpikSolver(MODEL, TpikConfig(servo_time_constant=0.02))
+    sim = ServoSimulator(LIM, ServoConfig(time_constant=0.02), q)
+    worst, mismatch = _push(solver, sim, speed, direction, 400)
+    assert worst >= 0.98, worst
+    assert mismatch < 1e-9  # the solver knew what the servo was doing, every step
+
+
+def test_a_hold_sent_outside_the_solver_is_noted():
+    solver = TpikSolver(MODEL, TpikConfig(servo_time_constant=0.02))
+    sim = ServoSimulator(LIM, ServoConfig(time_constant=0.02), np.deg2rad(COMFORT_DEG))
+    _push(solver, sim, 0.1, (0, -1, 0), 5)
+    assert np.abs(solver.predicted_servo_velocity).max() > 0.0
+    for _ in range(3):  # a node holding: zero velocity published, the solver not called
+        solver.note_command(np.zeros(8))
+        sim.command(np.zeros(8))
+        sim.advance(DT)
+    np.testing.assert_allclose(solver.predicted_servo_velocity, sim.state().true_velocity,
+                               atol=1e-12)
+    with pytest.raises(ValueError, match="finite"):
+        solver.note_command([math.nan] * 8)
+
+
+@pytest.mark.parametrize("tau, acc", SERVOS)
+def test_next_velocity_is_the_response_velocity(tau, acc):
+    rng = np.random.default_rng(6)
+    lag = ServoLag(tau, acc)
+    for _ in range(20):
+        v0, u = rng.uniform(-1.0, 1.0, (2, 8))
+        t = float(rng.uniform(0.001, 0.02))
+        np.testing.assert_allclose(lag.next_velocity(v0, u, t), lag.response(v0, u, t)[0],
+                                   rtol=0, atol=1e-15)
