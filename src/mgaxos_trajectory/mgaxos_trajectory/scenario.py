@@ -27,6 +27,8 @@ Schema (keys marked * are required)::
       transition_bounds: [w1, w2, w3, w4]
       manipulability_source: projected            # or: task
       reconstruction: true
+      servo_time_constant: 0.0      # s: the servo's lag as the solver is told it (its
+      servo_max_acceleration: null  # rad/s^2   datasheet; the servo section simulates it)
     servo:                          # mgaxos_servo_sim.servo.ServoConfig fields
       rate_hz: 1000.0
       time_constant: 0.0            # s, 0 = ideal

@@ -42,7 +42,7 @@ _LENGTH_KEYS = {"scapula", "upper_arm", "forearm", "hand", "allow_out_of_range"}
 _SOLVER_KEYS = {
     "dt", "gain", "priority", "manipulability_bounds", "transition_bounds",
     "manipulability_source", "reconstruction", "singular_value_cutoff", "sew_fade",
-    "joint_limits", "velocity_limits",
+    "joint_limits", "velocity_limits", "servo_time_constant", "servo_max_acceleration",
 }
 _SERVO_KEYS = {
     "rate_hz", "time_constant", "noise_std", "velocity_noise_std", "seed", "command_timeout",
@@ -138,6 +138,7 @@ _SOLVER_FIELD_TYPES = {
     "dt": "number+", "gain": "number0", "singular_value_cutoff": "number+",
     "reconstruction": "bool", "joint_limits": "bool", "velocity_limits": "bool",
     "manipulability_source": ("projected", "task"), "sew_fade": "numbers2",
+    "servo_time_constant": "number0", "servo_max_acceleration": "acceleration",
 }
 _SERVO_FIELD_TYPES = {
     "rate_hz": "number+", "time_constant": "number0", "noise_std": "number0",

@@ -300,6 +300,17 @@ def _draw_solver_servo(rng, index: int):
     return bound_set, bounds, priority, pkind, servo, skind
 
 
+def _servo_lag(servo: dict) -> dict:
+    """The servo's lag as the solver is told it (from the servo's datasheet, as a user would
+    configure it): its time constant [s] and acceleration limit [rad/s^2]."""
+    lag: dict[str, Any] = {}
+    if servo.get("time_constant"):
+        lag["servo_time_constant"] = servo["time_constant"]
+    if servo.get("max_acceleration") is not None:
+        lag["servo_max_acceleration"] = servo["max_acceleration"]
+    return lag
+
+
 def make_case(seed: int, index: int, model: ExoskeletonModel | None = None) -> CaseSpec:
     """Draw trajectory ``index`` of the campaign with ``seed`` (pure function of both).
 
@@ -347,7 +358,8 @@ def make_case(seed: int, index: int, model: ExoskeletonModel | None = None) -> C
         "duration": steps * DT,
         "lengths": {**_LENGTHS, "allow_out_of_range": True},
         "solver": {"dt": DT, "gain": 10.0, "priority": priority,
-                   "manipulability_bounds": bounds, "transition_bounds": list(bounds)},
+                   "manipulability_bounds": bounds, "transition_bounds": list(bounds),
+                   **_servo_lag(servo)},
         "servo": servo,
         "reference_poses": {k: list(v) for k, v in FIG4_POSES_DEG.items()},
         "start": {
