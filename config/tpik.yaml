@@ -16,3 +16,6 @@
     # person, set link_lengths.{scapula,upper_arm,forearm,hand} to the measured values and
     # turn this off.
     allow_out_of_range: true
+    # The servo's lag, for the reconstruction guard: servo_time_constant [s] and
+    # servo_max_acceleration [rad/s^2, 0 = unlimited] from the servo's datasheet. The defaults
+    # (0, 0) are those of servo_sim's ideal servo; set both for a real arm.

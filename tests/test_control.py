@@ -581,6 +581,10 @@ def test_settings_are_consistent(settings):
         ({"gain": "fast"}, "gain"),
         ({"reconstruction": 1}, "reconstruction"),
         ({"no_such_parameter": 1.0}, "no_such_parameter"),
+        ({"servo_time_constant": -0.01}, "servo_time_constant"),
+        ({"servo_time_constant": math.nan}, "servo_time_constant"),
+        ({"servo_max_acceleration": -5.0}, "servo_max_acceleration"),
+        ({"servo_max_acceleration": math.inf}, "servo_max_acceleration"),
     ],
 )
 def test_bad_parameter_sets_are_rejected_whole(settings, change, match):
@@ -588,6 +592,34 @@ def test_bad_parameter_sets_are_rejected_whole(settings, change, match):
     with pytest.raises(ParameterError, match=match):
         build_tpik_settings(merge_parameters(tpik_param_specs(), settings.values, change))
     assert settings.values == before  # nothing half-applied
+
+
+def test_servo_lag_parameters_reach_the_solver(settings):
+    assert settings.config.servo_time_constant == 0.0  # default: the ideal servo_sim
+    assert settings.config.servo_max_acceleration is None
+    new = build_tpik_settings(merge_parameters(
+        tpik_param_specs(), settings.values,
+        {"servo_time_constant": 0.02, "servo_max_acceleration": 50.0}))
+    assert new.solver.config is new.config
+    assert new.config.servo_time_constant == 0.02
+    assert new.config.servo_max_acceleration == 50.0
+
+
+def test_a_hold_tells_the_solver_that_zero_went_to_the_servo(settings):
+    """The solver's model of a lagging servo decays while the node holds (it sent zero)."""
+    lagging = build_tpik_settings(merge_parameters(
+        tpik_param_specs(), settings.values, {"servo_time_constant": 0.02}))
+    core = TpikCore(lagging)
+    core.on_joint_state(JOINT_NAMES, Q0, 0.0)
+    core.on_command(command(), 0.0)
+    out = core.tick(0.001)
+    assert out.state == STATE_TRACKING and np.any(out.velocities)
+    moving = np.abs(lagging.solver.predicted_servo_velocity).max()
+    assert moving > 0.0
+    core.stop()
+    for k in range(20):
+        assert core.tick(0.002 + 0.001 * k).holding
+    assert np.abs(lagging.solver.predicted_servo_velocity).max() < 1e-3 * moving
 
 
 def test_good_change_builds_new_settings(settings):

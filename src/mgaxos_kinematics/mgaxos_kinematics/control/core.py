@@ -261,15 +261,17 @@ class TpikCore:
         """One control cycle at time ``now``: never raises, never returns an unsafe vector."""
         zeros = np.zeros(N_JOINTS)
         try:
+            s = self.settings
             hold = self.gate(now)
             if hold is not None:
+                s.solver.note_command(zeros)  # its model of the servo: zero was sent
                 return TickOutput(zeros, *hold)
-            s = self.settings
             result = s.solver.step(self.joint_state.q, self.command.targets)
             if not result.ok:
                 return TickOutput(zeros, STATE_ERROR, f"solver refused: {result.error}", result)
             v, problem = safe_velocities(result.joint_velocities, s.limits.max_velocity)
             if problem is not None:
+                s.solver.note_command(zeros)
                 return TickOutput(zeros, STATE_ERROR, f"{problem}; holding", result)
             parts = ["hold command (no task active)"] if self.command.is_hold else []
             skew = self._skew_warning()

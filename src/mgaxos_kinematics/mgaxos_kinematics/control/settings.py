@@ -81,6 +81,13 @@ def tpik_param_specs() -> list[ParamSpec]:
         ParamSpec("joint_limit_margin", float(lim.margin),
                   "the solver never commands a joint closer than this to a hard stop [rad]",
                   0.0, 0.5),
+        ParamSpec("servo_time_constant", cfg.servo_time_constant,
+                  "time constant of the joint velocity servo [s] (its datasheet; 0 = it "
+                  "follows at once): the reconstruction guards the index the arm comes to "
+                  "rest at, with the motion the servo still carries", 0.0, 1.0),
+        ParamSpec("servo_max_acceleration", 0.0,
+                  "acceleration limit of the joint velocity servo [rad/s^2] (0 = unlimited)",
+                  0.0, 1e5),
     ]
     for i, task in enumerate(TASK_NAMES):
         specs.append(ParamSpec(
@@ -183,6 +190,8 @@ def build_tpik_settings(values: Mapping[str, Any]) -> TpikSettings:
             manipulability_source=v["manipulability_source"],
             singular_value_cutoff=v["singular_value_cutoff"],
             sew_fade=(v["sew_fade_low"], v["sew_fade_high"]),
+            servo_time_constant=v["servo_time_constant"],
+            servo_max_acceleration=v["servo_max_acceleration"] or None,
             joint_limits=True,
             velocity_limits=True,
         )
