@@ -8,7 +8,8 @@ nothing).
 
 Findings of the campaign keep a one-step regression test each (``test_finding_*``): F1, motion
 of joints locked at a stop that no reconstruction guard saw; F2, one step taking an index from
-above 0.98 of its bound to below it.
+above 0.98 of its bound to below it; F3, servos lagging their commands carrying an index through
+its bound (the whole trajectories, from the 10,000 of seed 0).
 """
 
 from __future__ import annotations
@@ -328,6 +329,27 @@ def test_results_do_not_depend_on_the_number_of_processes():
     b = trajectories.run_trajectory_campaign(6, 11, jobs=2, chunk=2)
     for key in ("violations", "worst_ratio", "coverage", "steps", "families"):
         assert a[key] == b[key], key
+
+
+# ------------------------------------------------------------------------ lagging servos
+#: Trajectories of seed 0 that went below 0.98 of a bound before the solver knew its servo's
+#: lag (issue 12), with their servo; 7937 (ideal servo: one step from the floor band past it)
+#: and 2044 (an intermediate version's regression) with them.
+LAGGING_FAILURES = {1597: "first_order", 2013: "first_order", 4415: "first_order",
+                    9626: "first_order", 7937: "ideal", 2044: "ideal"}
+
+
+@pytest.mark.parametrize("index", sorted(LAGGING_FAILURES))
+def test_finding_f3_a_lagging_servo_no_longer_carries_an_index_through_its_bound(index):
+    spec = cases.make_case(SEED, index, MODEL)
+    assert spec.servo_kind == LAGGING_FAILURES[index]
+    servo, solver = spec.raw["servo"], spec.raw["solver"]
+    # the solver is told the servo's lag, as a user would configure it from its datasheet
+    assert solver.get("servo_time_constant", 0.0) == servo.get("time_constant", 0.0)
+    assert solver.get("servo_max_acceleration") == servo.get("max_acceleration")
+    res = trajectories.run_case(spec, MODEL)
+    assert not any(res["violations"].values()), (res["violations"], res["first"])
+    assert all(w is None or w >= common.RATIO_LIMIT for w in res["worst_ratio"])
 
 
 # ------------------------------------------------------------------------ one-step reproducers
