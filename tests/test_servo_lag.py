@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from conftest import COMFORT_DEG, paper_model
 
-from mgaxos_kinematics.servo_model import ServoLag
+from mgaxos_kinematics.servo_model import ServoLag, ServoLagEstimator
 from mgaxos_kinematics.tasks import TaskTargets
 from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
 from mgaxos_servo_sim.servo import ServoConfig, ServoSimulator
@@ -183,3 +183,55 @@ def test_next_velocity_is_the_response_velocity(tau, acc):
         t = float(rng.uniform(0.001, 0.02))
         np.testing.assert_allclose(lag.next_velocity(v0, u, t), lag.response(v0, u, t)[0],
                                    rtol=0, atol=1e-15)
+
+
+# ------------------------------------------------------------------------ online identification
+def _identify(tau, velocity_noise=0.0, steps=300, seed=7):
+    rng = np.random.default_rng(seed)
+    sim = ServoSimulator(LIM, ServoConfig(time_constant=tau, velocity_noise_std=velocity_noise,
+                                          seed=seed), MID)
+    est = ServoLagEstimator(DT)
+    u = np.zeros(8)
+    for k in range(steps):
+        if k % 5 == 0:  # a new command every 50 ms
+            u = rng.uniform(-0.2, 0.2, 8) * LIM.max_velocity
+        est.update(sim.state().velocity, u)
+        sim.command(u)
+        sim.advance(DT)
+    return est
+
+
+@pytest.mark.parametrize("tau", [0.005, 0.01, 0.02, 0.05])
+def test_the_time_constant_is_identified_from_velocities_against_commands(tau):
+    assert _identify(tau).time_constant == pytest.approx(tau, rel=1e-6)
+    assert _identify(tau, velocity_noise=1e-4).time_constant == pytest.approx(tau, rel=0.05)
+
+
+def test_an_ideal_servo_is_identified_as_ideal_and_nothing_is_claimed_too_early():
+    assert _identify(0.0).time_constant == 0.0
+    est = ServoLagEstimator(DT)
+    assert est.time_constant is None
+    est.update(np.zeros(8), np.ones(8))
+    est.update(np.ones(8), np.ones(8))
+    assert est.time_constant is None  # 8 samples, 20 needed
+    est.reset()
+    assert est.decay is None
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [({"dt": 0.0}, "dt"), ({"dt": math.nan}, "dt"), ({"dt": DT, "forgetting": 0.0}, "forgetting"),
+     ({"dt": DT, "min_gap": -1.0}, "min_gap")],
+)
+def test_estimator_settings_are_checked(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ServoLagEstimator(**kwargs)
+
+
+def test_estimator_refuses_bad_samples_and_keeps_its_estimate():
+    est = _identify(0.02)
+    before = est.time_constant
+    for v, u in (([math.nan] * 8, [0.0] * 8), ([0.0] * 7, [0.0] * 8)):
+        with pytest.raises(ValueError):
+            est.update(v, u)
+    assert est.time_constant == before

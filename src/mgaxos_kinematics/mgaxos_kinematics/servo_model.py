@@ -28,6 +28,9 @@ order): guarding it keeps the index above its floor even when every joint locks 
 the servo coasts on (see tpik.py). With an acceleration limit the relation holds for a zero
 command and approximately otherwise.
 
+:class:`ServoLagEstimator` identifies the time constant online from the joint velocities the
+servo reports against the commands it was sent, when no datasheet figure is at hand.
+
 Units: rad, rad/s, rad/s^2, s. Arrays are (8,) in joint order.
 """
 
@@ -37,7 +40,7 @@ import math
 
 import numpy as np
 
-__all__ = ["ServoLag", "validate_servo_lag"]
+__all__ = ["ServoLag", "ServoLagEstimator", "validate_servo_lag"]
 
 
 def validate_servo_lag(time_constant, max_acceleration, n_joints: int = 8):
@@ -130,3 +133,81 @@ class ServoLag:
         knee = acc * tau  # below this speed the decay is exponential
         ramp = np.maximum(s * s - knee * knee, 0.0) / (2.0 * acc)
         return np.sign(v) * (ramp + np.minimum(s, knee) * tau)
+
+
+class ServoLagEstimator:
+    """Identifies a first-order servo's time constant online, from the joint velocities it
+    reports (``/joint_states``) against the commands it was sent (plain Python + numpy).
+
+    Over one period ``dt`` with the command u held, a first-order servo goes from v_k to
+    v_{k+1} = u + (v_k - u) e, e = exp(-dt / tau). Recursive least squares with forgetting
+    over every joint and step fits e to (v_{k+1} - u_k) against (v_k - u_k); samples where the
+    servo is already on its command (|v_k - u_k| below ``min_gap``) carry no information and
+    are skipped. Call :meth:`update` once per control period with the velocity measured at
+    the start of the period and the command sent for it.
+
+    Args:
+        dt: control period [s], > 0.
+        forgetting: weight of the past per update, in (0, 1] (0.995 at 100 Hz: a memory of
+            about 2 s).
+        min_gap: smallest |v - u| [rad/s] a sample must have to count.
+        min_samples: informative samples needed before :attr:`time_constant` is given.
+    """
+
+    def __init__(self, dt: float, forgetting: float = 0.995, min_gap: float = 1e-3,
+                 min_samples: int = 20) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be finite and > 0 s, got {dt}")
+        if not (math.isfinite(forgetting) and 0.0 < forgetting <= 1.0):
+            raise ValueError(f"forgetting must be in (0, 1], got {forgetting}")
+        if not (math.isfinite(min_gap) and min_gap > 0.0):
+            raise ValueError(f"min_gap must be finite and > 0 rad/s, got {min_gap}")
+        self.dt, self.forgetting, self.min_gap = float(dt), float(forgetting), float(min_gap)
+        self.min_samples = int(min_samples)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (after a servo restart, a reconfiguration)."""
+        self._sxx = self._sxy = 0.0
+        self._samples = 0
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+
+    def update(self, measured_velocity, command) -> None:
+        """One period: the velocity measured now [rad/s] and the command sent now [rad/s]
+        (8 finite values each; ValueError otherwise, the estimate unchanged)."""
+        v = np.asarray(measured_velocity, dtype=float)
+        u = np.asarray(command, dtype=float)
+        if v.shape != (8,) or u.shape != (8,):
+            raise ValueError("measured_velocity and command must have 8 values each")
+        if not (np.isfinite(v).all() and np.isfinite(u).all()):
+            raise ValueError("measured_velocity and command must be finite")
+        if self._previous is not None:
+            v0, u0 = self._previous
+            x, y = v0 - u0, v - u0
+            use = np.abs(x) >= self.min_gap
+            n = int(use.sum())
+            if n:
+                f = self.forgetting
+                self._sxx = f * self._sxx + float(x[use] @ x[use])
+                self._sxy = f * self._sxy + float(x[use] @ y[use])
+                self._samples += n
+        self._previous = (v, u)
+
+    @property
+    def decay(self) -> float | None:
+        """The fitted e = exp(-dt / tau) per period, None until enough samples."""
+        if self._samples < self.min_samples or self._sxx <= 0.0:
+            return None
+        return self._sxy / self._sxx
+
+    @property
+    def time_constant(self) -> float | None:
+        """The identified time constant [s], in [0, 1]; None until enough samples."""
+        e = self.decay
+        if e is None:
+            return None
+        if e <= 0.0:
+            return 0.0  # on the command within a period: as good as ideal
+        if e >= 1.0:
+            return 1.0
+        return min(1.0, -self.dt / math.log(e))
