@@ -602,14 +602,38 @@ def _guard(r: np.ndarray, weight: float, constraints, own: int) -> tuple[np.ndar
     at its bound).
     """
     own_active = False
+    hard = []  # (c, d) of the hard guards (lam 1) met so far
+    projected = False
     for i, lam, c, d in constraints:
         change = d + weight * float(c @ r)
+        if lam >= 1.0:
+            hard.append((c, d))
         if change < 0.0:
             cc = float(c @ c)  # only when needed: this loop runs on the hot path
             if cc > 0.0:
                 r = r - (lam * change / (weight * cc)) * c
                 own_active = own_active or i == own
+                projected = True
+    if projected and len(hard) > 1:
+        r = _undo_overshoot(r, weight, hard)
     return r, own_active
+
+
+def _undo_overshoot(r: np.ndarray, weight: float, hard) -> np.ndarray:
+    """Scale r back so that no hard guard ends below where task k's not moving leaves it.
+
+    The projections of _guard are sequential: when two guards conflict (holding one index
+    lowers the other, a joint locked, say), the later projection can undo the earlier one and
+    take that index far past its floor. Task k then moves only as far as all of them allow:
+    r t with the largest t in [0, 1] such that d_i + weight c_i . r t >= min(d_i, 0) for every
+    guard with lam_i = 1 (t = 0, no change of its own, always qualifies).
+    """
+    t = 1.0
+    for c, d in hard:
+        a = weight * float(c @ r)
+        if a < 0.0 and d + a < min(d, 0.0):
+            t = min(t, max(d, 0.0) / -a)
+    return r * t if t < 1.0 else r
 
 
 class TpikSolver(DifferentialIkSolver):
