@@ -18,7 +18,7 @@ from conftest import COMFORT_DEG, paper_model
 
 from mgaxos_kinematics.servo_model import ServoLag, ServoLagEstimator
 from mgaxos_kinematics.tasks import TaskTargets
-from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
+from mgaxos_kinematics.tpik import TpikConfig, TpikSolver, _guard
 from mgaxos_servo_sim.servo import ServoConfig, ServoSimulator
 
 MODEL = paper_model()
@@ -235,3 +235,21 @@ def test_estimator_refuses_bad_samples_and_keeps_its_estimate():
         with pytest.raises(ValueError):
             est.update(v, u)
     assert est.time_constant == before
+
+
+# ------------------------------------------------------------------------ conflicting guards
+def test_conflicting_guards_scale_the_change_back_instead_of_undoing_each_other():
+    """Task k's own index (c1) and another's floor (c2) conflict: the floor's projection
+    would undo the first one and take index 1 far down (trajectory 1002 of the campaign).
+    The change is scaled back so that no hard guard ends worse than with no change."""
+    own = (0, 1.0, np.array([1.0, 0.0]), 0.0)
+    floor = (1, 1.0, np.array([-1.0, 1.0]), 0.001)
+    r, active = _guard(np.array([-1.0, -1.0]), 1.0, iter([own, floor]), 0)
+    assert active
+    for _, _, c, d in (own, floor):
+        assert d + float(c @ r) >= min(d, 0.0) - 1e-15
+    # without a conflict the projection is the paper's, untouched
+    r, _ = _guard(np.array([-1.0, 0.0]), 1.0, iter([own, floor]), 0)
+    np.testing.assert_allclose(r, [0.0, 0.0], atol=1e-15)
+    r, _ = _guard(np.array([-1.0, 0.5]), 1.0, iter([own, floor]), 0)
+    np.testing.assert_allclose(r, [0.0, 0.5], atol=1e-15)

@@ -599,7 +599,8 @@ def _guard(r: np.ndarray, weight: float, constraints, own: int) -> tuple[np.ndar
     bound, and always 1 for a floor). For i = k and d_i = 0 this is the projection (13) onto
     the surface (12) with n_m = c/|c|; with d_i < 0 task k spends its own freedom holding its
     index against the tasks above it (Section VII-B: the rotation error grows once task 3 is
-    at its bound).
+    at its bound). When two guards conflict, the projected r is scaled back
+    (:func:`_undo_overshoot`).
     """
     own_active = False
     hard = []  # (c, d) of the hard guards (lam 1) met so far
