@@ -366,6 +366,10 @@ def factor_with_indices(J, dJ, starts, stops, cutoff, gradients, L, Linv, Q, m, 
 #: exactly 0 or not depending on the arithmetic), and projecting along it would move the task
 #: by |d| / |c|, 1e13 times too far. Not guarded, in tpik._guard as here.
 NEGLIGIBLE_SENSITIVITY2 = 1e-18
+#: How far [index units] a hard guard may end below where not moving leaves it before
+#: tpik._undo_overshoot scales the change back: round-off of the projections (1e-20 near a
+#: floor) must not decide the step.
+OVERSHOOT_TOLERANCE = 1e-12
 
 
 @njit
@@ -386,6 +390,18 @@ def _guard_one(res, weight, lam, c, d):
     for j in range(res.shape[0]):
         res[j] -= f * c[j]
     return True
+
+
+@njit
+def _overshoot_limit(res, weight, c, d, t):
+    """One hard guard of tpik._undo_overshoot: the largest scale <= t of res it allows."""
+    a = 0.0
+    for j in range(res.shape[0]):
+        a += c[j] * res[j]
+    a *= weight
+    if a < 0.0 and d + a < min(d, 0.0) - OVERSHOOT_TOLERANCE:
+        return min(t, max(d, 0.0) / -a)
+    return t
 
 
 @njit
@@ -445,11 +461,28 @@ def resolve_factored(L, Linv, Q, values, grads, dq, rec):
                 for c in range(a0):
                     s += GQ[t, c] * z[c]
                 higher[t] = s
+            projected = False
+            nhard = 0  # guards with lam 1, as tpik._guard collects them
             if lam[k] > 0.0:
                 rec[k] = _guard_one(res, w, lam[k], sens[k], higher[k] - recovery[k])
+                projected = rec[k]
+                if lam[k] >= 1.0:
+                    nhard += 1
             for t in range(nt):
                 if t != k and not math.isnan(slack[t]):
-                    _guard_one(res, w, 1.0, sens[t], slack[t] + higher[t])
+                    nhard += 1
+                    if _guard_one(res, w, 1.0, sens[t], slack[t] + higher[t]):
+                        projected = True
+            if projected and nhard > 1:  # tpik._undo_overshoot
+                f = 1.0
+                if lam[k] >= 1.0:
+                    f = _overshoot_limit(res, w, sens[k], higher[k] - recovery[k], f)
+                for t in range(nt):
+                    if t != k and not math.isnan(slack[t]):
+                        f = _overshoot_limit(res, w, sens[t], slack[t] + higher[t], f)
+                if f < 1.0:
+                    for i in range(nb):
+                        res[i] *= f
         for i in range(nb):
             s = 0.0
             for j in range(nb):
