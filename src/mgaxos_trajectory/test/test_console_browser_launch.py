@@ -252,6 +252,29 @@ class TestConsole(unittest.TestCase):
         self.fail(f"no motion after {attempts} presses of {selector}: "
                   f"{FIGURES['lost_jog_presses'][-attempts:]}")
 
+    def press_latency(self, x, y, attempts=3):
+        """Seconds from a mouse press at (x, y) to the first non-zero velocity command; a
+        press that moves nothing in 10 s is released, counted as lost and pressed again (see
+        press_until_moving: loop run 2 at a09c197 lost one on a loaded host)."""
+        b = self.browser
+        for _ in range(attempts):
+            b.mouse("moved", x, y)
+            t0 = time.monotonic()
+            b.mouse("pressed", x, y)
+            end = t0 + 10.0
+            while time.monotonic() < end:
+                moving = [tt for tt, v in self.velocities_since(t0) if v > MOVING]
+                if moving:
+                    time.sleep(0.1)
+                    b.mouse("released", x, y)
+                    return moving[0] - t0
+                time.sleep(0.02)
+            FIGURES.setdefault("lost_jog_presses", []).append(
+                {"selector": "click latency", "connected":
+                 b.evaluate("window.mgaxosConsole.connected")})
+            b.mouse("released", x, y)
+        self.fail(f"no motion after {attempts} presses: {FIGURES['lost_jog_presses'][-3:]}")
+
     def hold_until(self, selector, predicate, what, minimum=1.0, timeout=30.0):
         """Hold the button at least ``minimum`` s and until ``predicate()`` (a loaded host
         renders the page slowly: its jog repeats, and so the motion, come late)."""
@@ -385,15 +408,7 @@ class TestConsole(unittest.TestCase):
         x, y = self.browser.center(fwd)
         for _ in range(PRESSES):  # click -> first non-zero velocity command
             self.wait_at_rest()
-            self.browser.mouse("moved", x, y)
-            t0 = time.monotonic()
-            self.browser.mouse("pressed", x, y)
-            self.wait(lambda t=t0: any(v > MOVING for _, v in self.velocities_since(t)), 30.0,
-                      "a non-zero velocity after the press")
-            first = next(tt for tt, v in self.velocities_since(t0) if v > MOVING)
-            latencies.append(first - t0)
-            time.sleep(0.1)
-            self.browser.mouse("released", x, y)
+            latencies.append(self.press_latency(x, y))
         lat = sorted(latencies)
         FIGURES["click_to_velocity_ms"] = {
             "n": len(lat), "median": round(1000 * statistics.median(lat), 1),
