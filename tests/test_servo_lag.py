@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 from conftest import COMFORT_DEG, paper_model
 
+from mgaxos_kinematics.reconstruction import guard as _guard
 from mgaxos_kinematics.servo_model import ServoLag, ServoLagEstimator
 from mgaxos_kinematics.tasks import TaskTargets
-from mgaxos_kinematics.tpik import TpikConfig, TpikSolver, _guard
+from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
 from mgaxos_servo_sim.servo import ServoConfig, ServoSimulator
 
 MODEL = paper_model()

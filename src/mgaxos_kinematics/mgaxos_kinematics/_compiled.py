@@ -364,17 +364,17 @@ def factor_with_indices(J, dJ, starts, stops, cutoff, gradients, L, Linv, Q, m, 
 #: A guarded index whose sensitivity c to a task's change has c . c at or below this does not
 #: depend on that change: c is round-off (1e-15, e.g. the rotation index and the scapula task;
 #: exactly 0 or not depending on the arithmetic), and projecting along it would move the task
-#: by |d| / |c|, 1e13 times too far. Not guarded, in tpik._guard as here.
+#: by |d| / |c|, 1e13 times too far. Not guarded, in reconstruction.guard as here.
 NEGLIGIBLE_SENSITIVITY2 = 1e-18
 #: How far [index units] a hard guard may end below where not moving leaves it before
-#: tpik._undo_overshoot scales the change back: round-off of the projections (1e-20 near a
+#: reconstruction.undo_overshoot scales the change back: round-off of the projections (1e-20 near a
 #: floor) must not decide the step.
 OVERSHOOT_TOLERANCE = 1e-12
 
 
 @njit
 def _guard_one(res, weight, lam, c, d):
-    """One constraint of tpik._guard on res in place: True if it removed part of res."""
+    """One constraint of reconstruction.guard on res in place: True if it removed part of res."""
     change = 0.0
     for j in range(res.shape[0]):
         change += c[j] * res[j]
@@ -394,7 +394,7 @@ def _guard_one(res, weight, lam, c, d):
 
 @njit
 def _overshoot_limit(res, weight, c, d, t):
-    """One hard guard of tpik._undo_overshoot: the largest scale <= t of res it allows."""
+    """One hard guard of reconstruction.undo_overshoot: the largest scale <= t of res it allows."""
     a = 0.0
     for j in range(res.shape[0]):
         a += c[j] * res[j]
@@ -462,7 +462,7 @@ def resolve_factored(L, Linv, Q, values, grads, dq, rec):
                     s += GQ[t, c] * z[c]
                 higher[t] = s
             projected = False
-            nhard = 0  # guards with lam 1, as tpik._guard collects them
+            nhard = 0  # guards with lam 1, as reconstruction.guard collects them
             if lam[k] > 0.0:
                 rec[k] = _guard_one(res, w, lam[k], sens[k], higher[k] - recovery[k])
                 projected = rec[k]
@@ -473,7 +473,7 @@ def resolve_factored(L, Linv, Q, values, grads, dq, rec):
                     nhard += 1
                     if _guard_one(res, w, 1.0, sens[t], slack[t] + higher[t]):
                         projected = True
-            if projected and nhard > 1:  # tpik._undo_overshoot
+            if projected and nhard > 1:  # reconstruction.undo_overshoot
                 f = 1.0
                 if lam[k] >= 1.0:
                     f = _overshoot_limit(res, w, sens[k], higher[k] - recovery[k], f)

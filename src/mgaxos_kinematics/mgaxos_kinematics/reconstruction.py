@@ -1,0 +1,126 @@
+"""The reconstruction guard of eqs. (11)-(13): the active tasks of one step stacked with
+their manipulability indices, and the projection that keeps each protected index from falling.
+
+A task k's change r (in its own task space, metres or radians per step) is reconstructed so
+that no protected index m_i decreases past what it may (its own bound's transition region,
+every other bounded index's floor). ``guard`` is the numpy reference; the compiled kernel
+_compiled.resolve_factored evaluates the same guards in the same order
+(tests/test_compiled.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _compiled
+from .manipulability import Factorization
+
+__all__ = ["StackedTasks", "guard", "undo_overshoot"]
+
+
+@dataclass
+class StackedTasks:
+    """The active tasks of one step, stacked in priority order, with their indices."""
+
+    tasks: list  # tpik._Task, in priority order
+    jacobian: np.ndarray  # (r, 8) stacked rows of the active tasks
+    blocks: list[slice]  # rows of each task in ``jacobian``
+    factorization: Factorization
+    manipulability: np.ndarray  # (n,) m_i
+    gradients: np.ndarray  # (n, 8) dm_i/dq
+    lam: list[float]  # reconstruction weight of each task (its own changes)
+    slack: list[float | None]  # m_i - FLOOR_FRACTION m_bar_i, None for an unbounded task
+    recovery: list[float]  # increase of each index required this step (below its bound)
+    cutoff: float
+
+    def kernel_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """What _compiled.resolve_factored reads: values = [first row of each task, its
+        past-the-last row, dx (the tasks' changes stacked), lam, slack (NaN for an unbounded
+        task), recovery, weight] as one array (a construction costs more than its contents
+        here), and the gradients (t, 8). Built at each call, from the fields as they are.
+
+        The kernel evaluates :meth:`constraints` and _guard from these, in the same order;
+        tests/test_compiled.py checks that it gives the numpy recursion's dq and flags.
+        """
+        values = [b.start for b in self.blocks]
+        values += [b.stop for b in self.blocks]
+        for t in self.tasks:
+            values += t.dx.tolist()
+        values += self.lam
+        values += [math.nan if x is None else x for x in self.slack]
+        values += self.recovery
+        values += [t.weight for t in self.tasks]
+        return np.array(values, dtype=float), np.ascontiguousarray(self.gradients, dtype=float)
+
+    def constraints(self, k: int, sensitivity: np.ndarray, higher_change: np.ndarray):
+        """Guards on task k's change: (i, weight, c_i, d_i) for the indices it must respect.
+
+        ``sensitivity[i]`` = dm_i/dq . pinv(J^_k), ``higher_change[i]`` = dm_i/dq . dq_{k-1}.
+
+        Task k's own index in its transition region (weight lam_k, d_k = the change the tasks
+        above k cause, less the recovery required below the bound); then every other bounded
+        index as a hard floor (weight 1, d_i = its slack above FLOOR_FRACTION of its bound plus
+        the change already caused): a task may lower another task's index, higher or lower in
+        priority, but not through that floor. Above it tasks follow their commands, as in
+        Section VII-B (phi stays constant). The floors come last, so they hold whatever the
+        own-index projection did.
+        """
+        if self.lam[k] > 0.0:
+            yield k, self.lam[k], sensitivity[k], float(higher_change[k]) - self.recovery[k]
+        for i, slack in enumerate(self.slack):
+            if i != k and slack is not None:
+                yield i, 1.0, sensitivity[i], slack + float(higher_change[i])
+
+
+def guard(r: np.ndarray, weight: float, constraints, own: int) -> tuple[np.ndarray, bool]:
+    """Reconstruct task k's change r so that no protected index decreases (eqs. (12)-(13)).
+
+    ``constraints`` (from StackedTasks.constraints) yields (i, lam_i, c_i, d_i):
+    c_i = dm_i/dq . pinv(J^_k) is the change of m_i per unit of task k's change, d_i what the
+    change may cost: for task k's own index the change the tasks above it already cause (less
+    the recovery required below the bound), for any other index its slack above the floor
+    plus the change already caused. The predicted d_i + weight c_i . r must not be negative;
+    the part of r along c_i that makes it negative is removed, by the fraction lam_i (1 at the
+    bound, and always 1 for a floor). For i = k and d_i = 0 this is the projection (13) onto
+    the surface (12) with n_m = c/|c|; with d_i < 0 task k spends its own freedom holding its
+    index against the tasks above it (Section VII-B: the rotation error grows once task 3 is
+    at its bound). When two guards conflict, the projected r is scaled back
+    (:func:`undo_overshoot`).
+    """
+    own_active = False
+    hard = []  # (c, d) of the hard guards (lam 1) met so far
+    projected = False
+    for i, lam, c, d in constraints:
+        change = d + weight * float(c @ r)
+        if lam >= 1.0:
+            hard.append((c, d))
+        if change < 0.0:
+            cc = float(c @ c)  # only when needed: this loop runs on the hot path
+            if cc > _compiled.NEGLIGIBLE_SENSITIVITY2:  # else c is round-off: m_i ignores r
+                r = r - (lam * change / (weight * cc)) * c
+                own_active = own_active or i == own
+                projected = True
+    if projected and len(hard) > 1:
+        r = undo_overshoot(r, weight, hard)
+    return r, own_active
+
+
+def undo_overshoot(r: np.ndarray, weight: float, hard) -> np.ndarray:
+    """Scale r back so that no hard guard ends below where task k's not moving leaves it.
+
+    The projections of _guard are sequential: when two guards conflict (holding one index
+    lowers the other, a joint locked, say), the later projection can undo the earlier one and
+    take that index far past its floor. Task k then moves only as far as all of them allow:
+    r t with the largest t in [0, 1] such that d_i + weight c_i . r t >= min(d_i, 0) for every
+    guard with lam_i = 1 (t = 0, no change of its own, always qualifies), up to
+    _compiled.OVERSHOOT_TOLERANCE of round-off.
+    """
+    t = 1.0
+    for c, d in hard:
+        a = weight * float(c @ r)
+        if a < 0.0 and d + a < min(d, 0.0) - _compiled.OVERSHOOT_TOLERANCE:
+            t = min(t, max(d, 0.0) / -a)
+    return r * t if t < 1.0 else r
