@@ -493,8 +493,10 @@ class DifferentialIkSolver:
             m_rest = np.minimum(rest, m)
         # Drift: by how much the rest index fell below its first-order prediction over the
         # last step (curvature along the motion, the servo off its command): the same drift
-        # is expected again this step, and guarded against.
-        drift = self._drift(tasks, rest) if bounded else None
+        # is expected again this step, and guarded against. Only with a modelled lagging
+        # servo: on a real host the measured joint states jitter around the prediction, and
+        # min(0, jitter) is a bias that held m2 at 1.03 of its bound in the browser test.
+        drift = self._drift(tasks, rest) if bounded and self._servo.lags else None
         m_next = m_rest if drift is None else m_rest + drift
         # Anticipation of unmodelled lag: an index falling at the rate of the last commanded
         # motion is guarded as if it were already where it will be after `anticipation` s.
