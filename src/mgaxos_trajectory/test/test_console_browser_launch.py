@@ -395,8 +395,14 @@ class TestConsole(unittest.TestCase):
             # the fill is drawn on the bar's log scale, 1e-3 .. 10
             self.assertAlmostEqual(x["widthPct"], 25 * (math.log10(m) + 3), delta=0.5)
             self.assertAlmostEqual(x["boundPct"], 25 * (math.log10(bound) + 3), delta=1e-6)
-        dom = b.evaluate("[...document.querySelectorAll('.bar-row')].map(r => "
-                         "[r.dataset.task, r.querySelector('.bar-value').textContent])")
+        # the text is read after the bars: a hold the page drew in between shows no value
+        # ('–', quick2 at 0456c30), so read it again until the page shows a solved cycle
+        for _ in range(50):
+            dom = b.evaluate("[...document.querySelectorAll('.bar-row')].map(r => "
+                             "[r.dataset.task, r.querySelector('.bar-value').textContent])")
+            if all(text != "\u2013" for _, text in dom):
+                break
+            time.sleep(0.1)
         for (task, text), m in zip(dom, st.manipulability, strict=True):
             # shown to 3 significant digits
             self.assertAlmostEqual(float(text), m, delta=6e-3 * abs(m) + 1e-9, msg=task)
