@@ -370,8 +370,11 @@ class TestFaults(unittest.TestCase):
         goal = _task_command(self.handle() + np.array([0.0, -0.04, 0.0]))
         goal.header.stamp.sec = goal.header.stamp.nanosec = 0
         n0 = len(self.commands)
-        end = time.monotonic() + 10.0
-        while len(self.commands) < n0 + 5 and time.monotonic() < end:  # until matched
+        # until matched: a node's name is discovered before its subscriptions match, and on a
+        # loaded host the generator took its first goal 10 s after it was listed (loop run 5
+        # at 4a8833c), so the goal is offered for as long as the start is waited for
+        end = time.monotonic() + 120.0
+        while len(self.commands) < n0 + 5 and time.monotonic() < end:
             self.goal_pub.publish(goal)
             time.sleep(0.2)
         self.assertGreater(len(self.commands), n0 + 5, "the generator publishes no commands")
