@@ -279,12 +279,27 @@ class TestConsole(unittest.TestCase):
         """Hold the button at least ``minimum`` s and until ``predicate()`` (a loaded host
         renders the page slowly: its jog repeats, and so the motion, come late)."""
         b = self.browser
+        self.hold_started = time.monotonic()
         self.press_until_moving(selector)
         time.sleep(minimum)
         try:
             self.wait(predicate, timeout, what)
         finally:
             b.release(selector)
+
+    def note_come_back(self, p0, axis, sign):
+        """Record how far the arm came back after a jog's release [mm]: the largest excursion
+        seen (at the state rate) minus where it rests. A loaded host (loop F, run 2 at
+        f8731ec: a 0.75 s HOLD_STALE_COMMAND during the hold) showed 2.4 mm; the teleop lead
+        clamp bounds it (max_lead). The tests' trigger and rest thresholds keep a margin above
+        it, so that this host's figure is not a pass/fail threshold."""
+        with self.lock:
+            qs = [q for t, q in self.states if t >= self.hold_started]
+        if not qs:
+            return
+        ys = sign * (self.model.evaluate(np.array(qs)).handle_position[:, axis] - p0[axis])
+        FIGURES.setdefault("release_come_back_mm", []).append(
+            round(1000 * float(ys.max() - ys[-1]), 2))
 
     def set_speed(self, percent):
         self.browser.evaluate(
@@ -424,9 +439,10 @@ class TestConsole(unittest.TestCase):
             self.wait_at_rest()
             p0 = self.handle()
             self.hold_until(selector, lambda a=axis, s=sign, p=p0: s * (self.handle() - p)[a]
-                            > 0.012, f"motion along axis {axis}", minimum=1.2)
+                            > 0.016, f"motion along axis {axis}", minimum=1.2)
             self.wait_at_rest()
             d = self.handle() - p0
+            self.note_come_back(p0, axis, sign)
             self.assertGreater(sign * d[axis], 0.01, f"handle moved {d} for {selector}")
             others = np.delete(d, axis)
             self.assertLess(np.linalg.norm(others), 0.2 * abs(d[axis]), f"moved {d}")
@@ -486,9 +502,10 @@ class TestConsole(unittest.TestCase):
         self.click_until_replied("#resume", "/tpik/resume")
         self.wait(lambda: self.status().state == TpikStatus.STATE_TRACKING, 30.0, "TRACKING")
         p0 = self.handle()
-        self.hold_until(fwd, lambda: self.handle()[1] - p0[1] > 0.006, "motion after Resume",
+        self.hold_until(fwd, lambda: self.handle()[1] - p0[1] > 0.012, "motion after Resume",
                         minimum=0.8)
         self.wait_at_rest()
+        self.note_come_back(p0, 1, 1)
         self.assertGreater(self.handle()[1] - p0[1], 0.005, "no motion after Resume")
 
     def test_5_scenario_a_boundary_and_back(self):
