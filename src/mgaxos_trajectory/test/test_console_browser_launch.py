@@ -455,9 +455,13 @@ class TestConsole(unittest.TestCase):
 
     def test_4_stop_zeroes_velocities_and_resume_restores_tracking(self):
         b = self.browser
-        fwd = self.jog_button("linear", 1, 1)  # back (+y), away from the boundary
+        # down (-z): back towards the start height after test 3's +z. Not +y: after test 3's
+        # +phi, theta_6 sits 0.1 deg from its stop, and +y locks it 7 mm on (loop G run 5 at
+        # 0763a39: no 12 mm in 30 s). With a joint locked, teleop re-anchors every period at a
+        # joint state one transport delay old, so the arm's speed depends on this host's load.
+        down = self.jog_button("linear", -1, 2)
         self.wait_at_rest()
-        self.press_until_moving(fwd)
+        self.press_until_moving(down)
         x, y = b.center("#stop")
         b.mouse("moved", x, y)
         t_click = time.monotonic()
@@ -491,22 +495,22 @@ class TestConsole(unittest.TestCase):
         self.assertGreater(len(after) - zeros[0], 20)
         self.assertEqual(max(v for _, v in after[zeros[0]:]), 0.0, "non-zero after Stop")
         FIGURES["stop_click_to_zero_ms"] = round(1000 * (after[zeros[0]][0] - t_click), 1)
-        b.release(fwd)
+        b.release(down)
         self.wait(lambda: "STOPPED" in b.evaluate("document.getElementById('tpik-state')"
                                                   ".textContent"), 30.0, "the page to show it")
         q0 = self.q()
-        self.hold(fwd, 0.5)  # refused while stopped
+        self.hold(down, 0.5)  # refused while stopped
         self.wait(lambda: any("stopped" in r["message"] and not r["ok"]
                               for r in self.replies()), 30.0, "the jog refused")
         np.testing.assert_allclose(self.q(), q0, atol=1e-9)
         self.click_until_replied("#resume", "/tpik/resume")
         self.wait(lambda: self.status().state == TpikStatus.STATE_TRACKING, 30.0, "TRACKING")
         p0 = self.handle()
-        self.hold_until(fwd, lambda: self.handle()[1] - p0[1] > 0.012, "motion after Resume",
+        self.hold_until(down, lambda: p0[2] - self.handle()[2] > 0.012, "motion after Resume",
                         minimum=0.8)
         self.wait_at_rest()
-        self.note_come_back(p0, 1, 1)
-        self.assertGreater(self.handle()[1] - p0[1], 0.005, "no motion after Resume")
+        self.note_come_back(p0, 2, -1)
+        self.assertGreater(p0[2] - self.handle()[2], 0.005, "no motion after Resume")
 
     def test_5_scenario_a_boundary_and_back(self):
         b = self.browser
