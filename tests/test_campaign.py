@@ -335,10 +335,11 @@ def test_results_do_not_depend_on_the_number_of_processes():
 #: Trajectories of seed 0 that went below 0.98 of a bound before the solver knew its servo's
 #: lag (issue 12), with their servo; 7937 (ideal servo: one step from the floor band past it),
 #: 2044, 1002 and 5848 (intermediate versions' regressions: two guards in conflict with a
-#: joint locked, the later projection undoing the earlier; rounding taken for a conflict).
+#: joint locked, the later projection undoing the earlier; rounding taken for a conflict),
+#: 4352 (a floor undoing the own guard at lam 0.9999, not counted as hard: 0.89 of the bound).
 LAGGING_FAILURES = {1597: "first_order", 2013: "first_order", 4415: "first_order",
                     9626: "first_order", 7937: "ideal", 2044: "ideal", 1002: "ideal",
-                    5848: "ideal"}
+                    5848: "ideal", 4352: "ideal"}
 
 
 @pytest.mark.parametrize("index", sorted(LAGGING_FAILURES))

@@ -17,6 +17,7 @@ import pytest
 from conftest import COMFORT_DEG, paper_model
 
 from mgaxos_kinematics.reconstruction import guard as _guard
+from mgaxos_kinematics.reconstruction import overshoot_floor
 from mgaxos_kinematics.servo_model import ServoLag, ServoLagEstimator
 from mgaxos_kinematics.tasks import TaskTargets
 from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
@@ -254,3 +255,23 @@ def test_conflicting_guards_scale_the_change_back_instead_of_undoing_each_other(
     np.testing.assert_allclose(r, [0.0, 0.0], atol=1e-15)
     r, _ = _guard(np.array([-1.0, 0.5]), 1.0, iter([own, floor]), 0)
     np.testing.assert_allclose(r, [0.0, 0.5], atol=1e-15)
+
+
+def test_a_floor_does_not_undo_the_own_guard_just_inside_its_transition_region():
+    """The own index at lam 0.9999 (a hair inside its transition region, not "hard"): the
+    floor's projection undid the own one and took the index from its bound to 0.89 of it in
+    one step (trajectory 4352, seed 0, ideal servo). The change is scaled back to where the
+    own projection left the index, (1 - lam) of its decrease, as for a hard guard."""
+    lam = 0.9999
+    own = (0, lam, np.array([1.0, 0.0]), 0.0)
+    floor = (1, 1.0, np.array([-1.0, 1.0]), 0.001)
+    r0 = np.array([-1.0, -1.0])
+    r, active = _guard(r0, 1.0, iter([own, floor]), 0)
+    assert active
+    own_floor = overshoot_floor(0.0, lam, float(own[2] @ r0))
+    assert own_floor == pytest.approx(-(1.0 - lam))
+    assert float(own[2] @ r) >= own_floor - 1e-15  # unscaled: -0.9991
+    assert floor[3] + float(floor[2] @ r) >= -1e-15
+    # a hard guard's floor is min(d, 0), whatever the change that came
+    assert overshoot_floor(0.002, 1.0, -5.0) == 0.0
+    assert overshoot_floor(-0.002, 1.0, -5.0) == -0.002

@@ -373,12 +373,18 @@ OVERSHOOT_TOLERANCE = 1e-12
 
 
 @njit
+def _change(res, weight, c, d):
+    """d + weight c . res: the predicted change of a guarded index."""
+    a = 0.0
+    for j in range(res.shape[0]):
+        a += c[j] * res[j]
+    return d + weight * a
+
+
+@njit
 def _guard_one(res, weight, lam, c, d):
     """One constraint of reconstruction.guard on res in place: True if it removed part of res."""
-    change = 0.0
-    for j in range(res.shape[0]):
-        change += c[j] * res[j]
-    change = d + weight * change
+    change = _change(res, weight, c, d)
     if not change < 0.0:
         return False
     cc = 0.0
@@ -393,14 +399,14 @@ def _guard_one(res, weight, lam, c, d):
 
 
 @njit
-def _overshoot_limit(res, weight, c, d, t):
-    """One hard guard of reconstruction.undo_overshoot: the largest scale <= t of res it allows."""
+def _overshoot_limit(res, weight, c, d, floor, t):
+    """One guard of reconstruction.undo_overshoot: the largest scale <= t of res it allows."""
     a = 0.0
     for j in range(res.shape[0]):
         a += c[j] * res[j]
     a *= weight
-    if a < 0.0 and d + a < min(d, 0.0) - OVERSHOOT_TOLERANCE:
-        return min(t, max(d, 0.0) / -a)
+    if a < 0.0 and d + a < floor - OVERSHOOT_TOLERANCE:
+        return min(t, max(d - floor, 0.0) / -a)
     return t
 
 
@@ -462,24 +468,28 @@ def resolve_factored(L, Linv, Q, values, grads, dq, rec):
                     s += GQ[t, c] * z[c]
                 higher[t] = s
             projected = False
-            nhard = 0  # guards with lam 1, as reconstruction.guard collects them
+            nkept = 0  # guards with lam > 0, as reconstruction.guard collects them
+            own_floor = 0.0
             if lam[k] > 0.0:
-                rec[k] = _guard_one(res, w, lam[k], sens[k], higher[k] - recovery[k])
+                d = higher[k] - recovery[k]
+                # reconstruction.overshoot_floor
+                own_floor = min(d, 0.0) + (1.0 - lam[k]) * min(_change(res, w, sens[k], d), 0.0)
+                rec[k] = _guard_one(res, w, lam[k], sens[k], d)
                 projected = rec[k]
-                if lam[k] >= 1.0:
-                    nhard += 1
+                nkept += 1
             for t in range(nt):
                 if t != k and not math.isnan(slack[t]):
-                    nhard += 1
+                    nkept += 1
                     if _guard_one(res, w, 1.0, sens[t], slack[t] + higher[t]):
                         projected = True
-            if projected and nhard > 1:  # reconstruction.undo_overshoot
+            if projected and nkept > 1:  # reconstruction.undo_overshoot
                 f = 1.0
-                if lam[k] >= 1.0:
-                    f = _overshoot_limit(res, w, sens[k], higher[k] - recovery[k], f)
+                if lam[k] > 0.0:
+                    f = _overshoot_limit(res, w, sens[k], higher[k] - recovery[k], own_floor, f)
                 for t in range(nt):
                     if t != k and not math.isnan(slack[t]):
-                        f = _overshoot_limit(res, w, sens[t], slack[t] + higher[t], f)
+                        d = slack[t] + higher[t]
+                        f = _overshoot_limit(res, w, sens[t], d, min(d, 0.0), f)
                 if f < 1.0:
                     for i in range(nb):
                         res[i] *= f

@@ -18,7 +18,7 @@ import numpy as np
 from . import _compiled
 from .manipulability import Factorization
 
-__all__ = ["StackedTasks", "guard", "undo_overshoot"]
+__all__ = ["StackedTasks", "guard", "overshoot_floor", "undo_overshoot"]
 
 
 @dataclass
@@ -91,36 +91,47 @@ def guard(r: np.ndarray, weight: float, constraints, own: int) -> tuple[np.ndarr
     (:func:`undo_overshoot`).
     """
     own_active = False
-    hard = []  # (c, d) of the hard guards (lam 1) met so far
+    kept = []  # (c, d, floor) of the guards with lam > 0 met so far: what undo_overshoot keeps
     projected = False
     for i, lam, c, d in constraints:
         change = d + weight * float(c @ r)
-        if lam >= 1.0:
-            hard.append((c, d))
+        if lam > 0.0:
+            kept.append((c, d, overshoot_floor(d, lam, change)))
         if change < 0.0:
             cc = float(c @ c)  # only when needed: this loop runs on the hot path
             if cc > _compiled.NEGLIGIBLE_SENSITIVITY2:  # else c is round-off: m_i ignores r
                 r = r - (lam * change / (weight * cc)) * c
                 own_active = own_active or i == own
                 projected = True
-    if projected and len(hard) > 1:
-        r = undo_overshoot(r, weight, hard)
+    if projected and len(kept) > 1:
+        r = undo_overshoot(r, weight, kept)
     return r, own_active
 
 
-def undo_overshoot(r: np.ndarray, weight: float, hard) -> np.ndarray:
-    """Scale r back so that no hard guard ends below where task k's not moving leaves it.
+def overshoot_floor(d: float, lam: float, change: float) -> float:
+    """Where undo_overshoot lets a guard's index end: min(d, 0) for a hard guard (lam 1), and
+    for a task's own index in its transition region (0 < lam < 1) also the part (1 - lam) of
+    its decrease that its own projection leaves, ``change`` being the predicted change when
+    the guard came (the floors come after it and may undo its projection)."""
+    return min(d, 0.0) + (1.0 - lam) * min(change, 0.0)
+
+
+def undo_overshoot(r: np.ndarray, weight: float, kept) -> np.ndarray:
+    """Scale r back so that no guard ends below the floor its projection left it at.
 
     The projections of _guard are sequential: when two guards conflict (holding one index
     lowers the other, a joint locked, say), the later projection can undo the earlier one and
     take that index far past its floor. Task k then moves only as far as all of them allow:
-    r t with the largest t in [0, 1] such that d_i + weight c_i . r t >= min(d_i, 0) for every
-    guard with lam_i = 1 (t = 0, no change of its own, always qualifies), up to
-    _compiled.OVERSHOOT_TOLERANCE of round-off.
+    r t with the largest t in [0, 1] such that d_i + weight c_i . r t >= floor_i for every
+    guard with lam_i > 0 (:func:`overshoot_floor`; floor_i <= d_i, so t = 0, no change of its
+    own, always qualifies), up to _compiled.OVERSHOOT_TOLERANCE of round-off. A task's own
+    index just inside its transition region (lam 0.9999) counts too: a later floor that
+    undid its projection took the rotation index from its bound to 0.89 of it in one step
+    (campaign trajectory 4352, seed 0).
     """
     t = 1.0
-    for c, d in hard:
+    for c, d, floor in kept:
         a = weight * float(c @ r)
-        if a < 0.0 and d + a < min(d, 0.0) - _compiled.OVERSHOOT_TOLERANCE:
-            t = min(t, max(d, 0.0) / -a)
+        if a < 0.0 and d + a < floor - _compiled.OVERSHOOT_TOLERANCE:
+            t = min(t, max(d - floor, 0.0) / -a)
     return r * t if t < 1.0 else r
