@@ -587,7 +587,12 @@ class TestConsole(unittest.TestCase):
     def test_7_token_and_lost_pages(self):
         port = self.port
 
-        async def session(token, close_mid_jog):
+        def moving_since(t0):
+            return any(v > MOVING for _, v in self.velocities_since(t0))
+
+        async def session(token, close_mid_jog, t0=None):
+            """0.3 s of jog (with ``t0``: and on until the arm moves, 30 s at most), then
+            silence (a frozen page) or a closed connection."""
             async with aiohttp.ClientSession() as s:
                 async with s.ws_connect(f"http://127.0.0.1:{port}/ws") as ws:
                     hello = json.loads((await ws.receive()).data)
@@ -596,9 +601,14 @@ class TestConsole(unittest.TestCase):
                     if token:
                         jog["token"] = token
                     replies = []
-                    for i in range(15):  # 0.3 s of jog, then silence (a frozen page)
+                    i, end = 0, time.monotonic() + 30.0
+                    # a loaded host may take every queued jog and the close in one go, so
+                    # that teleop sees only the zero jog: the page jogs until the arm moves
+                    while i < 15 or (t0 is not None and not moving_since(t0)
+                                     and time.monotonic() < end):
                         await ws.send_str(json.dumps({**jog, "id": i}))
                         await asyncio.sleep(0.02)
+                        i += 1
                     if close_mid_jog:
                         await ws.close()
                         return replies
@@ -622,9 +632,9 @@ class TestConsole(unittest.TestCase):
         np.testing.assert_allclose(self.q(), q0, atol=1e-4)  # settling only; a jog: ~0.05 rad
         for close in (False, True):  # a silent page; a closed connection
             t0 = time.monotonic()
-            asyncio.run(session(TOKEN, close))
-            self.assertTrue(any(v > MOVING for _, v in self.velocities_since(t0)))
-            self.wait_at_rest()
+            asyncio.run(session(TOKEN, close, t0))
+            self.assertTrue(moving_since(t0), "the jog never moved the arm")
+            self.wait_at_rest()  # the console stopped the jog (teleop alone would too, later)
         self.assertEqual(self.browser.page_errors(), [])
 
 
