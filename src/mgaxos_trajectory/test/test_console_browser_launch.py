@@ -448,7 +448,7 @@ class TestConsole(unittest.TestCase):
             self.assertLess(np.linalg.norm(others), 0.2 * abs(d[axis]), f"moved {d}")
         phi0 = self.model.sew(self.q()).angle
         self.hold_until(self.jog_button("sew", 1),
-                        lambda: self.model.sew(self.q()).angle - phi0 > 0.012, "phi to grow")
+                        lambda: self.model.sew(self.q()).angle - phi0 > 0.02, "phi to grow")
         self.wait_at_rest()
         self.assertGreater(self.model.sew(self.q()).angle - phi0, 0.01)  # rad, +phi
         self.assertEqual(self.browser.page_errors(), [])
@@ -556,8 +556,9 @@ class TestConsole(unittest.TestCase):
         self.wait_at_rest()
         p0 = self.handle()
         self.hold_until(self.jog_button("linear", 1, 1),
-                        lambda: self.handle()[1] - p0[1] > 0.022, "the handle to come back")
+                        lambda: self.handle()[1] - p0[1] > 0.026, "the handle to come back")
         self.wait_at_rest()
+        self.note_come_back(p0, 1, 1)
         self.assertGreater(self.handle()[1] - p0[1], 0.02, "the handle did not come back")
         # off the bound again (a status of a hold has no manipulabilities: wait for one
         # that was solved)
@@ -575,8 +576,9 @@ class TestConsole(unittest.TestCase):
         self.wait_at_rest()
         p0 = self.handle()
         self.hold_until(self.jog_button("linear", 1, 0),  # +x
-                        lambda: (self.handle() - p0)[0] > 0.006, "motion along +x", minimum=1.5)
+                        lambda: (self.handle() - p0)[0] > 0.012, "motion along +x", minimum=1.5)
         self.wait_at_rest()
+        self.note_come_back(p0, 0, 1)
         d = self.handle() - p0
         self.assertGreater(d[0], 0.005, f"moved {d}")
         self.assertLess(np.linalg.norm(d[1:]), 0.3 * d[0], f"moved {d}: not from the goal")
