@@ -379,11 +379,13 @@ class TestConsole(unittest.TestCase):
         FIGURES["gl_renderer"] = b.evaluate("window.mgaxosConsole.glRenderer")
         self.assertEqual(b.page_errors(), [])
 
-    def solved_view(self, what, also=lambda st: True):
+    def solved_view(self, what, also=lambda st: True, also_bars=lambda bars: True):
         """(bars the page rendered, TPIK status) once both show a solved cycle. A status of a
         hold has no manipulabilities (NaN, drawn as none) and no reconstruction flags: on a
         loaded host the TPIK node may hold for a moment (stale joint states), so the page and
-        the node are compared on a cycle both show solved (waits up to 30 s)."""
+        the node are compared on a cycle both show solved (waits up to 30 s). ``also`` and
+        ``also_bars``: what the status and the page must both show as well (the page draws
+        the status it last received, which may be a cycle older than the node's)."""
         seen = []
 
         def solved():
@@ -391,7 +393,8 @@ class TestConsole(unittest.TestCase):
             bars = self.browser.evaluate("window.mgaxosConsole.bars")
             ok = (st.state == TpikStatus.STATE_TRACKING
                   and all(math.isfinite(m) for m in st.manipulability)
-                  and all(x["value"] is not None for x in bars) and also(st))
+                  and all(x["value"] is not None for x in bars) and also(st)
+                  and also_bars(bars))
             seen.append((bars, st) if ok else None)
             return ok
         self.wait(solved, 30.0, what)
@@ -530,8 +533,11 @@ class TestConsole(unittest.TestCase):
             # After a momentary hold on a loaded host (stale joint states) teleop re-anchors
             # and one cycle may command no push: the page is compared with a cycle that
             # reconstructs. The safety property is over every solved cycle of the push.
+            # (loop K run 3 at 94c5957: the node's last status reconstructed, the cycle the
+            # page had drawn did not; a page that never shows it times out here)
             bars, st = self.solved_view("a reconstructing status while pushing",
-                                        also=lambda s: s.reconstructing[i2])
+                                        also=lambda s: s.reconstructing[i2],
+                                        also_bars=lambda bars: bars[i2]["reconstructing"])
             with self.lock:
                 pushed = [s.manipulability[i2] for t, s in self.statuses if t >= t_bound
                           and s.state == TpikStatus.STATE_TRACKING]
