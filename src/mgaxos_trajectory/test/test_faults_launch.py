@@ -377,7 +377,9 @@ class TestFaults(unittest.TestCase):
         while len(self.commands) < n0 + 5 and time.monotonic() < end:
             self.goal_pub.publish(goal)
             time.sleep(0.2)
-        self.assertGreater(len(self.commands), n0 + 5, "the generator publishes no commands")
+        # (>=, as the loop's own condition: loop M run 8 at 0bbbefd left it at exactly n0 + 5)
+        self.assertGreaterEqual(len(self.commands), n0 + 5,
+                                "the generator publishes no commands")
         t = time.monotonic()
         self.wait(lambda: self.state() == TpikStatus.STATE_TRACKING and self.moving(t), 10.0,
                   "the goal move")
