@@ -382,9 +382,9 @@ def _change(res, weight, c, d):
 
 
 @njit
-def _guard_one(res, weight, lam, c, d):
-    """One constraint of reconstruction.guard on res in place: True if it removed part of res."""
-    change = _change(res, weight, c, d)
+def _guard_one(res, weight, lam, c, change):
+    """One constraint of reconstruction.guard on res in place, ``change`` = _change(res, weight,
+    c, d) (computed by the caller, who may need it too): True if it removed part of res."""
     if not change < 0.0:
         return False
     cc = 0.0
@@ -472,15 +472,16 @@ def resolve_factored(L, Linv, Q, values, grads, dq, rec):
             own_floor = 0.0
             if lam[k] > 0.0:
                 d = higher[k] - recovery[k]
-                # reconstruction.overshoot_floor
-                own_floor = min(d, 0.0) + (1.0 - lam[k]) * min(_change(res, w, sens[k], d), 0.0)
-                rec[k] = _guard_one(res, w, lam[k], sens[k], d)
+                change = _change(res, w, sens[k], d)
+                own_floor = min(d, 0.0) + (1.0 - lam[k]) * min(change, 0.0)  # overshoot_floor
+                rec[k] = _guard_one(res, w, lam[k], sens[k], change)
                 projected = rec[k]
                 nkept += 1
             for t in range(nt):
                 if t != k and not math.isnan(slack[t]):
                     nkept += 1
-                    if _guard_one(res, w, 1.0, sens[t], slack[t] + higher[t]):
+                    d = slack[t] + higher[t]
+                    if _guard_one(res, w, 1.0, sens[t], _change(res, w, sens[t], d)):
                         projected = True
             if projected and nkept > 1:  # reconstruction.undo_overshoot
                 f = 1.0

@@ -91,12 +91,12 @@ def guard(r: np.ndarray, weight: float, constraints, own: int) -> tuple[np.ndarr
     (:func:`undo_overshoot`).
     """
     own_active = False
-    kept = []  # (c, d, floor) of the guards with lam > 0 met so far: what undo_overshoot keeps
+    kept = []  # (c, d, lam, change) of the guards with lam > 0 met so far (undo_overshoot)
     projected = False
     for i, lam, c, d in constraints:
         change = d + weight * float(c @ r)
         if lam > 0.0:
-            kept.append((c, d, overshoot_floor(d, lam, change)))
+            kept.append((c, d, lam, change))
         if change < 0.0:
             cc = float(c @ c)  # only when needed: this loop runs on the hot path
             if cc > _compiled.NEGLIGIBLE_SENSITIVITY2:  # else c is round-off: m_i ignores r
@@ -123,15 +123,17 @@ def undo_overshoot(r: np.ndarray, weight: float, kept) -> np.ndarray:
     lowers the other, a joint locked, say), the later projection can undo the earlier one and
     take that index far past its floor. Task k then moves only as far as all of them allow:
     r t with the largest t in [0, 1] such that d_i + weight c_i . r t >= floor_i for every
-    guard with lam_i > 0 (:func:`overshoot_floor`; floor_i <= d_i, so t = 0, no change of its
+    guard with lam_i > 0 in ``kept``, (c_i, d_i, lam_i, the change predicted when the guard
+    came) (:func:`overshoot_floor`; floor_i <= d_i, so t = 0, no change of its
     own, always qualifies), up to _compiled.OVERSHOOT_TOLERANCE of round-off. A task's own
     index just inside its transition region (lam 0.9999) counts too: a later floor that
     undid its projection took the rotation index from its bound to 0.89 of it in one step
     (campaign trajectory 4352, seed 0).
     """
     t = 1.0
-    for c, d, floor in kept:
+    for c, d, lam, change in kept:
         a = weight * float(c @ r)
+        floor = overshoot_floor(d, lam, change)  # here only: the rare path, not every guard
         if a < 0.0 and d + a < floor - _compiled.OVERSHOOT_TOLERANCE:
             t = min(t, max(d - floor, 0.0) / -a)
     return r * t if t < 1.0 else r

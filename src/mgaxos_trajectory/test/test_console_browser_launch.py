@@ -289,10 +289,10 @@ class TestConsole(unittest.TestCase):
 
     def note_come_back(self, p0, axis, sign):
         """Record how far the arm came back after a jog's release [mm]: the largest excursion
-        seen (at the state rate) minus where it rests. A loaded host (loop F, run 2 at
-        f8731ec: a 0.75 s HOLD_STALE_COMMAND during the hold) showed 2.4 mm; the teleop lead
-        clamp bounds it (max_lead). The tests' trigger and rest thresholds keep a margin above
-        it, so that this host's figure is not a pass/fail threshold."""
+        seen (at the state rate) minus where it rests. About v x transport delay: the
+        feed-forward runs the arm ahead of a target that arrives one delay late (0.5-1.8 mm
+        beside a hog, 2.4 mm and 3.8 mm on loaded runs). The tests' trigger and rest
+        thresholds keep a margin above it, so that this host's figure is not a verdict."""
         with self.lock:
             qs = [q for t, q in self.states if t >= self.hold_started]
         if not qs:
