@@ -11,6 +11,7 @@ _compiled.resolve_factored evaluates the same guards in the same order
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,15 @@ import numpy as np
 from . import _compiled
 from .manipulability import Factorization
 
-__all__ = ["StackedTasks", "guard", "overshoot_floor", "undo_overshoot"]
+__all__ = ["BACKTRACK_FRACTIONS", "StackedTasks", "backtrack", "guard", "overshoot_floor",
+           "undo_overshoot"]
+
+#: Fractions of a step tried, largest first, when the indices it reaches fall short of their
+#: floors (:func:`backtrack`); 0 is the hold, the step that moves nothing more.
+BACKTRACK_FRACTIONS = (1.0, 0.5, 0.25, 0.0)
+#: By how much a smaller fraction's margin must be better to be preferred (round-off of an
+#: index, in its own units).
+BACKTRACK_TOLERANCE = 1e-9
 
 
 @dataclass
@@ -137,3 +146,30 @@ def undo_overshoot(r: np.ndarray, weight: float, kept) -> np.ndarray:
         if a < 0.0 and d + a < floor - _compiled.OVERSHOOT_TOLERANCE:
             t = min(t, max(d - floor, 0.0) / -a)
     return r * t if t < 1.0 else r
+
+
+def backtrack(margin: Callable[[float], float],
+              fractions: tuple[float, ...] = BACKTRACK_FRACTIONS) -> float:
+    """The fraction of a step to take, when its first-order guards may have been wrong.
+
+    The guards predict each index to first order in the step. Where an index is strongly
+    curved at the scale of one step (its gradient turning within 0.01 rad, near the bound of
+    a projected index), the prediction misses, and a lagging servo turns the misses into a
+    limit cycle through the bound (campaign trajectories 4452 and 4769, seed 0). So the step
+    is checked on the true indices: ``margin(alpha)`` is the lowest true index less its floor
+    over the configurations the step scaled by alpha leads to. Returns the largest alpha of
+    ``fractions`` (tried in order, the first being 1) with margin >= 0; if none qualifies,
+    the alpha with the largest margin (the step that leaves the indices best off: the hold if
+    the servo carries the arm down, the full step if that recovers most), a smaller one only
+    if it is better by more than BACKTRACK_TOLERANCE (a step that does not change the indices
+    is taken whole, whatever their round-off). Scaling a step keeps it within the joint and
+    velocity limits it was clipped to.
+    """
+    best, best_margin = fractions[0], -math.inf
+    for alpha in fractions:
+        value = margin(alpha)
+        if value >= 0.0:
+            return alpha
+        if value > best_margin + BACKTRACK_TOLERANCE:
+            best, best_margin = alpha, value
+    return best

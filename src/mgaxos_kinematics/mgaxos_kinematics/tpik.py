@@ -44,7 +44,7 @@ from .manipulability import (
     task_manipulabilities,
 )
 from .model import TASK_ROWS, ExoskeletonModel, KinematicsBatch, as_configuration
-from .reconstruction import StackedTasks
+from .reconstruction import StackedTasks, backtrack
 from .reconstruction import guard as _guard
 from .servo_model import ServoLag, validate_servo_lag
 from .tasks import TASK_DIMS, TASK_NAMES, InvalidTargets, TaskTargets
@@ -419,6 +419,9 @@ class DifferentialIkSolver:
         else:
             problem = self._problem(J, kin, tasks, dt)
             dq, rec, locked, scale = self._limited(q, problem, dt)
+            alpha = self._verified(q, problem, dq, dt)
+            if alpha < 1.0:
+                dq, scale = dq * alpha, scale * alpha
             self._remember(problem, dq)
             order = [task.index for task in tasks]
             if order == _ALL_TASKS:  # every task, in TASK_NAMES order: the arrays as they come
@@ -522,6 +525,38 @@ class DifferentialIkSolver:
         self._rest = (tuple(t.index for t in tasks), rest) if bounded else None
         return StackedTasks(tasks, Ja, blocks, fac, m, grads, lam, slack, recovery,
                             cfg.singular_value_cutoff)
+
+    def _verified(self, q, problem: StackedTasks, dq: np.ndarray, dt: float) -> float:
+        """The fraction of dq to command (reconstruction.backtrack): 1 unless the true indices
+        of the tasks whose guards are at work (lam > 0) fall below FLOOR_FRACTION of their
+        bounds where the step leads: the next configuration and, with a lagging servo, where
+        the arm comes to rest if commanded zero after this step (the servo model's motion)."""
+        guarded = [k for k, lam in enumerate(problem.lam) if lam > 0.0]
+        if not guarded:
+            return 1.0
+        floors = np.array([FLOOR_FRACTION * problem.tasks[k].bound for k in guarded])
+        servo = self._servo
+
+        def margin(alpha: float) -> float:
+            step = alpha * dq
+            if servo.lags:
+                v_next, moved = servo.response(self._servo_v, step / dt, dt)
+                points = (q + moved, q + moved + servo.carried(v_next))
+            else:
+                points = (q + step,)
+            return min(float((self._indices_at(p, problem)[guarded] - floors).min())
+                       for p in points)
+
+        return backtrack(margin)
+
+    def _indices_at(self, q: np.ndarray, problem: StackedTasks) -> np.ndarray:
+        """The indices m_i of the tasks of ``problem`` at the configuration ``q`` [rad]."""
+        J = self.model.evaluate(q[None]).jacobian[0]
+        blocks, rows, every_row = _stacking(tuple([t.name for t in problem.tasks]))
+        Ja = J if every_row else J[rows]
+        if self.config.manipulability_source == "projected":
+            return factor_with_indices(Ja, None, blocks, problem.cutoff, self.model.compiled)[1]
+        return task_manipulabilities(Ja, None, blocks)[0]
 
     def _drift(self, tasks, rest: np.ndarray) -> np.ndarray | None:
         """min(0, rest index now - (rest index a step ago + its predicted change)) per task,
