@@ -338,10 +338,12 @@ def test_results_do_not_depend_on_the_number_of_processes():
 #: joint locked, the later projection undoing the earlier; rounding taken for a conflict),
 #: 4352 (a floor undoing the own guard at lam 0.9999, not counted as hard: 0.89 of the bound);
 #: 4452 and 4769 (a limit cycle through the bound of a strongly curved projected index, the
-#: first-order guards missing: reconstruction.backtrack).
+#: first-order guards missing: reconstruction.backtrack), 3025 (the SEW task fading in with
+#: its index carried through the bound before it was enforced).
 LAGGING_FAILURES = {1597: "first_order", 2013: "first_order", 4415: "first_order",
                     9626: "first_order", 7937: "ideal", 2044: "ideal", 1002: "ideal",
-                    5848: "ideal", 4352: "ideal", 4452: "acceleration", 4769: "first_order"}
+                    5848: "ideal", 4352: "ideal", 4452: "acceleration", 4769: "first_order",
+                    3025: "first_order"}
 
 
 @pytest.mark.parametrize("index", sorted(LAGGING_FAILURES))

@@ -93,6 +93,11 @@ def reconstruction_weight(m: float, bound: float, width: float) -> float:
 #: priority, as the paper describes, while leaving tasks free above it.
 FLOOR_FRACTION = 0.99
 
+#: Weight from which a task fading in (the SEW task as phi becomes defined) has its bound
+#: enforced, while the weight is not falling (below it the index is that of an ill-defined
+#: parametrization, and guarding it would hold the tasks above back for nothing).
+FADE_IN_ENFORCED = 0.5
+
 
 #: Fraction of an index's distance to its floor that one step may use up (a discrete-time
 #: barrier): the floors are first-order predictions, so the step onto a floor must land
@@ -291,6 +296,7 @@ class DifferentialIkSolver:
         self._carried: np.ndarray | None = None  # what the servo carries, this step [rad]
         self._rest: tuple | None = None  # (task indices, rest indices) of this step
         self._memory: tuple | None = None  # (task indices, predicted next rest indices)
+        self._weights: np.ndarray | None = None  # the task weights of the last step
 
     def reconfigure(self, **changes) -> None:
         """Replace settings atomically: either all ``changes`` apply or none (ValueError)."""
@@ -341,7 +347,7 @@ class DifferentialIkSolver:
                 raise ValueError(f"dt must be finite and > 0 s, got {dt}")
         except (ValueError, TypeError, AttributeError) as exc:
             res = TpikResult.refusal(str(exc))
-            self._last_qd = self._memory = None
+            self._last_qd = self._memory = self._weights = None
             self._servo_sent(res.joint_velocities, cfg.dt)
             res.solve_time = time.perf_counter() - t0
             return res
@@ -354,7 +360,7 @@ class DifferentialIkSolver:
         if not all(map(math.isfinite, res.joint_velocities.tolist())):
             res = TpikResult.refusal("non-finite joint velocity computed; holding")
         if not res.ok:
-            self._last_qd = self._memory = None
+            self._last_qd = self._memory = self._weights = None
         self._servo_sent(res.joint_velocities, dt)
         res.solve_time = time.perf_counter() - t0
         return res
@@ -433,6 +439,7 @@ class DifferentialIkSolver:
                 m[order] = problem.manipulability
                 grad[order] = problem.gradients
                 recon[order] = rec
+        self._weights = weights
         qd = dq / dt
         norms = [math.nan] * len(TASK_NAMES)
         for name, err in errors.items():
@@ -475,7 +482,13 @@ class DifferentialIkSolver:
         bounded = cfg.reconstruction and any(t.bound > 0.0 for t in tasks)
         # The bound of a task that is fading out (the SEW task as phi becomes undefined) is not
         # enforced: its index loses meaning with the parametrization, and it is on its way out.
-        enforced = [bounded and t.bound > 0.0 and t.weight >= 1.0 for t in tasks]
+        # A task fading in is enforced from half its weight on: enforced only once fully on,
+        # its index could already be on its way through the bound, carried by a lagging servo
+        # (campaign trajectory 3025, seed 0: 0.79 of it at rest when the weight reached 1).
+        before = self._weights
+        enforced = [bounded and t.bound > 0.0 and (t.weight >= 1.0 or (
+            before is not None and t.weight >= max(FADE_IN_ENFORCED, before[t.index])))
+            for t in tasks]
         dJ = None
         if bounded:
             dJ = self.model.jacobian_derivative(kin)
