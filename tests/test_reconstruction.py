@@ -38,6 +38,12 @@ def test_backtrack_without_a_safe_fraction_leaves_the_indices_best_off():
     assert BACKTRACK_FRACTIONS[0] == 1.0 and BACKTRACK_FRACTIONS[-1] == 0.0
 
 
+def test_backtrack_skips_margins_that_cannot_be_evaluated():
+    nan = float("nan")
+    assert backtrack(lambda a: nan if a > 0.3 else -0.2 + a) == 0.25
+    assert backtrack(lambda a: nan) == 1.0  # no information: the step as the guards planned
+
+
 def _near_bounds(model, q, rng, order):
     """Bounds a hair around the indices at q: the tasks start in their transition regions or
     just above their floors, where the guards work and a step's curvature matters."""

@@ -162,8 +162,10 @@ def backtrack(margin: Callable[[float], float],
     the alpha with the largest margin (the step that leaves the indices best off: the hold if
     the servo carries the arm down, the full step if that recovers most), a smaller one only
     if it is better by more than BACKTRACK_TOLERANCE (a step that does not change the indices
-    is taken whole, whatever their round-off). Scaling a step keeps it within the joint and
-    velocity limits it was clipped to.
+    is taken whole, whatever their round-off). A NaN margin (an index that cannot be
+    evaluated there) qualifies no fraction; with no margin at all the step is taken whole,
+    as the guards planned it. Scaling a step keeps it within the joint and velocity limits it
+    was clipped to.
     """
     best, best_margin = fractions[0], -math.inf
     for alpha in fractions:

@@ -557,8 +557,9 @@ class DifferentialIkSolver:
                 points = (q + moved, q + moved + servo.carried(v_next))
             else:
                 points = (q + step,)
-            return min(float((self._indices_at(p, problem)[guarded] - floors).min())
-                       for p in points)
+            # NaN where an index cannot be evaluated (phi undefined there): no information
+            return float(np.min([self._indices_at(p, problem)[guarded] - floors
+                                 for p in points]))
 
         return backtrack(margin)
 
