@@ -67,7 +67,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from mgaxos_kinematics.dh import LinkLengths  # noqa: E402
 from mgaxos_kinematics.model import ExoskeletonModel  # noqa: E402
-from mgaxos_msgs.msg import TpikStatus  # noqa: E402
+from mgaxos_msgs.msg import TaskCommand, TpikStatus  # noqa: E402
 from mgaxos_trajectory.console.server import find_three_dir, find_web_dir  # noqa: E402
 
 SHARE = Path(get_package_share_directory("mgaxos_trajectory"))
@@ -116,11 +116,13 @@ class TestConsole(unittest.TestCase):
         cls.velocities = []  # (monotonic, max |v|)
         cls.states = []  # (monotonic, q)
         cls.statuses = []  # (monotonic, TpikStatus)
+        cls.jogs = []  # monotonic times of task commands with a non-zero feed-forward rate
         n = cls.node
         n.create_subscription(Float64MultiArray, "mgaxos/velocity_controller/commands",
                               cls._on_velocity, 1000)
         n.create_subscription(JointState, "joint_states", cls._on_state, 100)
         n.create_subscription(TpikStatus, "mgaxos/tpik_status", cls._on_status, 100)
+        n.create_subscription(TaskCommand, "mgaxos/task_command", cls._on_command, 100)
         cls.executor = SingleThreadedExecutor()
         cls.executor.add_node(n)
         cls.thread = threading.Thread(target=cls.executor.spin, daemon=True)
@@ -165,6 +167,16 @@ class TestConsole(unittest.TestCase):
         with cls.lock:
             cls.states.append((time.monotonic(), np.array(msg.position, dtype=float)))
             del cls.states[:-2000]
+
+    @classmethod
+    def _on_command(cls, msg):
+        rates = [msg.scapula_rate, msg.sew_rate]
+        for v in (msg.handle_linear_velocity, msg.handle_angular_velocity):
+            rates += [v.x, v.y, v.z]
+        if any(r != 0.0 for r in rates):  # teleop jogging (a frozen teleop sends none)
+            with cls.lock:
+                cls.jogs.append(time.monotonic())
+                del cls.jogs[:-2000]
 
     @classmethod
     def _on_status(cls, msg):
@@ -233,14 +245,20 @@ class TestConsole(unittest.TestCase):
 
         On a loaded host a press can be lost before it becomes a jog (loop run 5 at 28b19e1:
         no jog reached teleop in 40 s). The safe direction (nothing moves; the operator
-        presses again) is what the test does; every lost press is counted in FIGURES."""
+        presses again) is what the test does; every lost press is counted in FIGURES.
+        Moving means a jog reached teleop (a task command with a feed-forward rate) and a
+        velocity command moved a joint after it: a correction after a momentary hold moves
+        joints too (loop P run 13 at b65aecb took one for the press, and teleop stayed
+        frozen through the 40 s that followed)."""
         b = self.browser
         for _ in range(attempts):
             t0 = time.monotonic()
             b.press(selector)
             end = t0 + 10.0
             while time.monotonic() < end:
-                if any(v > MOVING for _, v in self.velocities_since(t0)):
+                with self.lock:
+                    jog = next((t for t in self.jogs if t >= t0), None)
+                if jog is not None and any(v > MOVING for _, v in self.velocities_since(jog)):
                     return
                 time.sleep(0.02)
             held = b.evaluate(f"document.querySelector({json.dumps(selector)})"
