@@ -24,7 +24,7 @@ from conftest import random_configurations
 
 from mgaxos_kinematics import _compiled, so3
 from mgaxos_kinematics.dh import HOME_POSE
-from mgaxos_kinematics.manipulability import factor_with_indices
+from mgaxos_kinematics.manipulability import factor_with_indices, projected_indices
 from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_kinematics.tpik import TaskTargets, TpikConfig, TpikSolver
 
@@ -112,6 +112,9 @@ def test_factor_with_indices_equals_the_numpy_factorization(model, rng):
             for d in (dJa, None):
                 fc, mc, gc = factor_with_indices(Ja, d, blocks, 1e-6, compiled=True)
                 fn, mn, gn = factor_with_indices(Ja, d, blocks, 1e-6, compiled=False)
+                # the indices alone (the guard's check of a step) are the same numbers
+                np.testing.assert_array_equal(projected_indices(Ja, blocks, 1e-6, True), mc)
+                np.testing.assert_array_equal(projected_indices(Ja, blocks, 1e-6, False), mn)
                 assert fc.full_rank == fn.full_rank
                 seen[2 if fc.full_rank else 1] += 1
                 if not fc.full_rank:  # the SVD path: the factors are not used, and a

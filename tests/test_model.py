@@ -166,6 +166,14 @@ def test_compiled_kernels_equal_the_numpy_reference(model, numpy_model, rng):
                                    numpy_model.jacobian_derivative(b), atol=1e-6, rtol=1e-6)
 
 
+def test_augmented_jacobian_alone_equals_the_evaluated_one(model, numpy_model, rng):
+    for q in random_configurations(model, rng, 50, margin_deg=0.0):
+        for m in (model, numpy_model):
+            np.testing.assert_array_equal(m.augmented_jacobian(q), m.evaluate(q[None]).jacobian[0])
+    # the SEW row where phi is undefined: zeros, as in the batch
+    np.testing.assert_array_equal(model.augmented_jacobian(HOME_POSE)[7], np.zeros(8))
+
+
 def test_batched_evaluation_equals_single(numpy_model, rng):
     Q = random_configurations(numpy_model, rng, 7)
     batch = numpy_model.evaluate(Q)

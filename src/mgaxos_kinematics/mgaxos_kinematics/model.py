@@ -304,6 +304,20 @@ class ExoskeletonModel:
             sew_point_jacobian=A,
         )
 
+    def augmented_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The (8, 8) augmented Jacobian at ``q`` [rad] alone (base frame 0, rows in TASK_ROWS
+        order): evaluate(q[None]).jacobian[0] without building the rest of the batch, for
+        the reconstruction guard's check of a step (tpik.py). Not validated, like evaluate."""
+        if not self.compiled:
+            return self.evaluate(q[None]).jacobian[0]
+        J = np.empty((8, N_JOINTS))
+        _compiled.kinematics(
+            q, self._ca, self._sa, self._a, self._d, self.lengths.hand, self.sew_reference,
+            SEW_UNDEFINED_TOLERANCE, np.empty((N_JOINTS + 1, 4, 4)), np.empty((4, 3)),
+            np.empty((4, N_JOINTS, 3)), J, np.empty((N_JOINTS, 6)), np.empty(6), np.empty(6),
+        )
+        return J
+
     def _evaluate_compiled(self, q: np.ndarray) -> KinematicsBatch:
         F = np.empty((1, N_JOINTS + 1, 4, 4))
         P = np.empty((1, 4, 3))

@@ -41,6 +41,7 @@ from .manipulability import (
     Factorization,
     factor_with_indices,
     factorize,
+    projected_indices,
     task_manipulabilities,
 )
 from .model import TASK_ROWS, ExoskeletonModel, KinematicsBatch, as_configuration
@@ -540,36 +541,40 @@ class DifferentialIkSolver:
                             cfg.singular_value_cutoff)
 
     def _verified(self, q, problem: StackedTasks, dq: np.ndarray, dt: float) -> float:
-        """The fraction of dq to command (reconstruction.backtrack): 1 unless the true indices
-        of the tasks whose guards are at work (lam > 0) fall below FLOOR_FRACTION of their
-        bounds where the step leads: the next configuration and, with a lagging servo, where
-        the arm comes to rest if commanded zero after this step (the servo model's motion)."""
-        guarded = [k for k, lam in enumerate(problem.lam) if lam > 0.0]
-        if not guarded:
+        """The fraction of dq to command (reconstruction.backtrack): 1 unless a true index
+        whose guard is at work (lam > 0) falls below FLOOR_FRACTION of its bound where the step
+        leads: the next configuration and (lagging servo) where the arm then comes to rest."""
+        floors = [(k, FLOOR_FRACTION * problem.tasks[k].bound)
+                  for k, lam in enumerate(problem.lam) if lam > 0.0]
+        if not floors:
             return 1.0
-        floors = np.array([FLOOR_FRACTION * problem.tasks[k].bound for k in guarded])
         servo = self._servo
 
         def margin(alpha: float) -> float:
-            step = alpha * dq
             if servo.lags:
-                v_next, moved = servo.response(self._servo_v, step / dt, dt)
+                v_next, moved = servo.response(self._servo_v, alpha * dq / dt, dt)
                 points = (q + moved, q + moved + servo.carried(v_next))
             else:
-                points = (q + step,)
-            # NaN where an index cannot be evaluated (phi undefined there): no information
-            return float(np.min([self._indices_at(p, problem)[guarded] - floors
-                                 for p in points]))
+                points = (q + alpha * dq,)
+            worst = math.inf  # plain floats: this runs on most steps at a bound
+            for p in points:
+                m = self._indices_at(p, problem).tolist()
+                for k, floor in floors:
+                    d = m[k] - floor
+                    if d != d:  # an index that cannot be evaluated there: no information
+                        return math.nan
+                    worst = min(worst, d)
+            return worst
 
         return backtrack(margin)
 
     def _indices_at(self, q: np.ndarray, problem: StackedTasks) -> np.ndarray:
         """The indices m_i of the tasks of ``problem`` at the configuration ``q`` [rad]."""
-        J = self.model.evaluate(q[None]).jacobian[0]
         blocks, rows, every_row = _stacking(tuple([t.name for t in problem.tasks]))
+        J = self.model.augmented_jacobian(q)
         Ja = J if every_row else J[rows]
         if self.config.manipulability_source == "projected":
-            return factor_with_indices(Ja, None, blocks, problem.cutoff, self.model.compiled)[1]
+            return projected_indices(Ja, blocks, problem.cutoff, self.model.compiled)
         return task_manipulabilities(Ja, None, blocks)[0]
 
     def _drift(self, tasks, rest: np.ndarray) -> np.ndarray | None:
