@@ -162,18 +162,8 @@ def factor_with_indices(
 def projected_indices(
     J: np.ndarray, blocks: list[slice], cutoff: float, compiled: bool = _compiled.AVAILABLE
 ) -> np.ndarray:
-    """The indices m_i of factor_with_indices alone (no gradients, no factors kept)."""
-    if compiled:
-        r, n = J.shape
-        m = np.empty(len(blocks))
-        starts, stops = _block_bounds(_key(blocks))
-        status = _compiled.factor_with_indices(
-            J, _NO_DERIVATIVE, starts, stops, cutoff, False, np.empty((r, r)), np.empty((r, r)),
-            np.empty((n, r)), m, np.empty((len(blocks), n)),
-        )
-        if status == 2:
-            return m
-    return factor_with_indices(J, None, blocks, cutoff, compiled=False)[1]
+    """The indices m_i of factor_with_indices alone (no gradients)."""
+    return factor_with_indices(J, None, blocks, cutoff, compiled)[1]
 
 
 def task_manipulabilities(

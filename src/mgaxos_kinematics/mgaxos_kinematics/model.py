@@ -310,15 +310,11 @@ class ExoskeletonModel:
         the reconstruction guard's check of a step (tpik.py). Not validated, like evaluate."""
         if not self.compiled:
             return self.evaluate(q[None]).jacobian[0]
-        J = np.empty((8, N_JOINTS))
-        _compiled.kinematics(
-            q, self._ca, self._sa, self._a, self._d, self.lengths.hand, self.sew_reference,
-            SEW_UNDEFINED_TOLERANCE, np.empty((N_JOINTS + 1, 4, 4)), np.empty((4, 3)),
-            np.empty((4, N_JOINTS, 3)), J, np.empty((N_JOINTS, 6)), np.empty(6), np.empty(6),
-        )
-        return J
+        return self._kernel(q)[3][0]
 
-    def _evaluate_compiled(self, q: np.ndarray) -> KinematicsBatch:
+    def _kernel(self, q: np.ndarray) -> tuple:
+        """_compiled.kinematics at ``q`` into fresh (1, ...) arrays: (F, P, JP, J, A, grad, ew,
+        phi, bend, clearance)."""
         F = np.empty((1, N_JOINTS + 1, 4, 4))
         P = np.empty((1, 4, 3))
         JP = np.empty((1, 4, N_JOINTS, 3))
@@ -330,6 +326,10 @@ class ExoskeletonModel:
             q, self._ca, self._sa, self._a, self._d, self.lengths.hand, self.sew_reference,
             SEW_UNDEFINED_TOLERANCE, F[0], P[0], JP[0], J[0], A[0], grad[0], ew[0],
         )
+        return F, P, JP, J, A, grad, ew, phi, bend, clearance
+
+    def _evaluate_compiled(self, q: np.ndarray) -> KinematicsBatch:
+        F, P, JP, J, A, grad, ew, phi, bend, clearance = self._kernel(q)
         return KinematicsBatch(
             frames=F,
             handle_position=P[:, 0],
