@@ -51,6 +51,9 @@ RUN_TIME_ROS_IMPORTS = {
     ("mgaxos_trajectory/campaigns/nodes.py", "mgaxos_trajectory.ros.campaign_rig"): (
         "the node campaign's CLI drives real nodes through its rclpy rig only when it runs; "
         "its cases, measures and report stay importable and tested without ROS"),
+    ("mgaxos_trajectory/campaigns/cycle_profile.py", "mgaxos_trajectory.ros.cycle_rig"): (
+        "the cycle profile's CLI runs the tpik node in process through its rclpy rig only "
+        "when it runs; its timer, deadline loop and report stay tested without ROS"),
 }
 
 ROS_INIT = ('"""ROS 2 adapters of this package: the only modules that import rclpy or ROS '

@@ -1,0 +1,163 @@
+"""Where the tpik node's control cycle spends its time under ROS 2 (issue 12).
+
+    python3 -m mgaxos_trajectory.campaigns.cycle_profile [--seconds 8] [--rate-hz 1000]
+        [--domain-id 84] [--out DIR]
+
+Run it under ROS 2 Jazzy after ``colcon build`` and ``source install/setup.bash``, on a host
+with nothing else running. DDS stays on loopback as in the node campaign
+(:mod:`.nodes`), in a domain of its own. Three measurements, one after the other, each for
+``--seconds`` at ``--rate-hz``:
+
+==============================  ==============================================================
+sleep floor                     a plain Python loop sleeping to absolute deadlines (no ROS),
+                                skipping missed ones as an rcl timer does: how late this host
+                                wakes a sleeping process. No loop that sleeps between cycles
+                                can be steadier on this host.
+rclpy executor floor            an rclpy node with nothing but an empty timer, spun as
+                                ``run_node`` spins every node of this project: rclpy's own
+                                CPU and jitter per cycle.
+tpik node (parts timed)         the tpik node (``TpikNode``, ``config/tpik.yaml``) in this
+                                process, tracking the node campaign's moving 100 Hz command
+                                stream (a child process) against a ``servo_sim`` process; its
+                                methods wrapped with timers (:class:`.cycle_parts.PartTimer`).
+==============================  ==============================================================
+
+The parts table divides the tpik process's CPU over the window by its control cycles: each
+wrapped part, then *the rest* (CPU minus the top-level parts): rclpy's executor rebuilding its
+wait set every spin, Cyclone DDS's threads in this process, and the wrappers themselves
+(~1 us a call). The CPU of servo_sim and of the stream over the same window is in the notes:
+the node campaign runs these and its own recorder beside tpik on the same cores.
+
+Writes ``DIR/cycle_profile.json`` and ``.md`` with ``--out``; prints the Markdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .cycle_parts import deadline_loop, late_periods, measurement, render
+from .node_processes import _config_dir, _loopback_environment
+from .node_report import _has_numba, _jsonable
+
+__all__ = ["main", "run"]
+
+
+def _sleep_floor(seconds: float, rate_hz: float) -> dict[str, Any]:
+    t0, c0 = time.monotonic(), time.process_time()
+    starts = deadline_loop(seconds, 1.0 / rate_hz)
+    row = measurement("sleep floor: Python loop, no ROS", starts, time.process_time() - c0,
+                      time.monotonic() - t0)
+    row["late"] = late_periods(starts, 1.0 / rate_hz)
+    return row
+
+
+def _spawn(argv: list[str], log: Path) -> subprocess.Popen:
+    with open(log, "w") as f:
+        return subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+
+
+def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[str, Any]:
+    """The three measurements (needs ROS 2 and the built packages); returns the report."""
+    os.environ.update(_loopback_environment(domain_id))
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    os.environ.pop("ROS_STATIC_PEERS", None)
+    from ament_index_python.packages import get_package_prefix
+
+    from ..ros import cycle_rig  # rclpy: only when the profile runs
+
+    config = _config_dir()
+    log_dir.mkdir(parents=True, exist_ok=True)
+    load_start = os.getloadavg()
+    rows = [_sleep_floor(seconds, rate_hz)]
+    cycle_rig.init(["--ros-args", "--params-file", str(config / "tpik.yaml")])
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        rows.append(cycle_rig.executor_floor(seconds, rate_hz))
+        servo = Path(get_package_prefix("mgaxos_servo_sim")) / "lib/mgaxos_servo_sim/servo_sim_node"
+        procs["servo_sim"] = _spawn([str(servo), "--ros-args", "-r", "__node:=servo_sim",
+                                     "--params-file", str(config / "servo_sim.yaml")],
+                                    log_dir / "servo_sim.log")
+        procs["command stream"] = _spawn(
+            [sys.executable, "-m", __spec__.name, "--stream",
+             str(seconds + cycle_rig.TRACKING_TIMEOUT + cycle_rig.WARM_UP + 10.0)],
+            log_dir / "stream.log")
+        tpik = cycle_rig.tpik_cycle(seconds, rate_hz, {k: p.pid for k, p in procs.items()})
+    finally:
+        for p in procs.values():
+            p.terminate()
+        for p in procs.values():
+            try:
+                p.wait(5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        cycle_rig.shutdown()
+    rows.append(tpik["row"])
+    notes = [f"tpik state at the end: {tpik['state']}; task commands rejected in the window: "
+             f"{tpik['rejected']}.",
+             "CPU of the other processes over the tpik window [% of a core]: " + ", ".join(
+                 f"{k} {'n/a' if v is None else f'{100 * v:.0f}'}"
+                 for k, v in tpik["other_cpu_fraction"].items()) + ".",
+             "Cycle stamps: the start of every TpikCore.tick (the control timer's callback "
+             "takes the queued inputs first); the floors' stamps are their callbacks' starts.",
+             "'periods > 1.5 periods' counts the periods longer than 1.5 nominal periods."]
+    return {
+        "meta": {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "seconds": seconds,
+                 "rate_hz": rate_hz, "domain_id": domain_id,
+                 "ros_distro": os.environ.get("ROS_DISTRO", "?"),
+                 "rmw": os.environ.get("RMW_IMPLEMENTATION", "?"),
+                 "python": platform.python_version(), "numpy": np.__version__,
+                 "numba": _has_numba(), "cpus": os.cpu_count(),
+                 "load_average_start": list(load_start),
+                 "load_average_end": list(os.getloadavg())},
+        "measurements": rows,
+        "parts": tpik["parts"],
+        "other_cpu_fraction": tpik["other_cpu_fraction"],
+        "notes": notes,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python3 -m mgaxos_trajectory.campaigns.cycle_profile",
+        description="Where the tpik node's control cycle spends its time (loopback DDS only).")
+    parser.add_argument("--seconds", type=float, default=8.0,
+                        help="length of each measurement [s] (default 8)")
+    parser.add_argument("--rate-hz", type=float, default=1000.0,
+                        help="control rate [Hz] (default 1000)")
+    parser.add_argument("--domain-id", type=int, default=84, help="ROS_DOMAIN_ID (default 84)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="write cycle_profile.json/.md and the logs here")
+    parser.add_argument("--stream", type=float, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.stream is not None:  # the command stream child process
+        from ..ros import cycle_rig
+
+        return cycle_rig.stream(args.stream)
+    if not (args.seconds > 0 and 0 < args.rate_hz <= 2000):
+        parser.error("--seconds must be > 0 and --rate-hz in (0, 2000]")
+    out = args.out or Path(f"/tmp/mgaxos-cycle-profile-{os.getpid()}")
+    report = run(args.seconds, args.rate_hz, args.domain_id, out / "logs")
+    text = render(report)
+    print(text)
+    if args.out is not None:
+        import json
+
+        (out / "cycle_profile.json").write_text(
+            json.dumps(_jsonable(report), indent=2, allow_nan=False) + "\n")
+        (out / "cycle_profile.md").write_text(text)
+        print(f"[cycle_profile] wrote {out / 'cycle_profile.json'} and .md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
