@@ -113,19 +113,28 @@ class _Campaign:
             return [u for u in self.rig.unsafe if u["t"] >= t0]
 
 
+def _percent(fraction: float | None) -> float | None:
+    return None if fraction is None else 100.0 * fraction
+
+
 def rate(camp: _Campaign, label: str, nominal: float, seconds: float, servo_rate: float):
     """Achieved TPIK rate [Hz] (TpikStatus header stamps) at ``nominal`` [Hz] for ``seconds`` [s]
     while tracking a moving 100 Hz command stream, joint states at ``servo_rate`` [Hz];
     returns the rate and solve-time [ms] figures."""
     rig = camp.rig
     t_start = time.monotonic()
-    pid = rig.procs["tpik"].pid
+    # CPU of every process on these cores: tpik, servo_sim and this one (the recorder and the
+    # stream), each a fraction of a core
+    pids = {"tpik": rig.procs["tpik"].pid, "servo_sim": rig.procs["servo_sim"].pid,
+            "campaign": os.getpid()}
     with _Streamer(rig, _circle(camp.home)):
         time.sleep(0.5)
-        t0, c0 = time.monotonic(), _cpu_seconds(pid)
+        t0, c0 = time.monotonic(), {k: _cpu_seconds(p) for k, p in pids.items()}
         time.sleep(seconds)
-        t1, c1 = time.monotonic(), _cpu_seconds(pid)
-    cpu = None if c0 is None or c1 is None else (c1 - c0) / (t1 - t0)
+        t1, c1 = time.monotonic(), {k: _cpu_seconds(p) for k, p in pids.items()}
+    cpus = {k: None if c0[k] is None or c1[k] is None else (c1[k] - c0[k]) / (t1 - t0)
+            for k in pids}
+    cpu = cpus["tpik"]
     sts = camp._window_statuses(t0, t1)
     r = rate_from_stamps([s[1] for s in sts])
     solve = summarize([s[5] for s in sts if s[2] == 3], 1e3)
@@ -149,11 +158,14 @@ def rate(camp: _Campaign, label: str, nominal: float, seconds: float, servo_rate
            f"{_fmt(r['period_ms']['median'], '', 3)}/{_fmt(r['period_ms']['p99'], ' ms', 3)}"
            f" (max {_fmt(r['period_ms']['max'], ' ms', 2)}); solve median/p99 "
            f"{_fmt(solve['median'], '', 3)}/{_fmt(solve['p99'], ' ms', 3)}; tpik CPU "
-           f"{_fmt(None if cpu is None else 100 * cpu, ' %', 0)} of a core; load average "
+           f"{_fmt(None if cpu is None else 100 * cpu, ' %', 0)} of a core (servo_sim "
+           f"{_fmt(_percent(cpus['servo_sim']), ' %', 0)}, this campaign's recorder "
+           f"{_fmt(_percent(cpus['campaign']), ' %', 0)}); load average "
            f"{os.getloadavg()[0]:.2f}")
     camp.case(label, f"TPIK rate_hz {nominal:g} tracking a moving 100 Hz command stream for "
               f"{seconds:.0f} s (joint states at {servo_rate:g} Hz)", r["n"], v, fig,
               rate=r, solve_ms=solve, servo_rate_hz=servo_rate, tpik_cpu_fraction=cpu,
+              cpu_fraction=cpus,
               load_average_1min=os.getloadavg()[0])
     return r, solve
 
@@ -199,13 +211,12 @@ def stop_cycles(camp: _Campaign, label: str, nominal: float, n: int):
     rig = camp.rig
     period = 1.0 / nominal
     delays_pub, delays_recv, delays_resp, over_period = [], [], [], 0
-    reordered = before_resp = 0
+    before_resp = 0
     v: list[Violation] = []
     t_start = time.monotonic()
     done = 0
     with _Streamer(rig, _circle(camp.home, 0.03, 3.0)):
         for i in range(n):
-            rig.stop_future = None
             rig.trigger("resume")
             with rig.lock:
                 k0 = len(rig.velocities)
@@ -218,7 +229,6 @@ def stop_cycles(camp: _Campaign, label: str, nominal: float, n: int):
                 k1 = len(rig.velocities)
             t_req_ns, t_req = time.time_ns(), time.monotonic()
             fut = rig.clients["stop"].call_async(rig.Trigger.Request())
-            rig.stop_future = fut
             if not rig.wait(fut.done, 2.0, 0.0002):
                 v.append(Violation(label, f"cycle {i}: stop did not answer"))
                 continue
@@ -226,22 +236,18 @@ def stop_cycles(camp: _Campaign, label: str, nominal: float, n: int):
             time.sleep(max(0.05, 5 * period))
             state = rig.status_state()
             with rig.lock:
-                recs = list(zip(rig.velocities[k1:], rig.vel_after_stop[k1:], strict=True))
+                recs = list(rig.velocities[k1:])
             done += 1
-            fz = next((r for r, _ in recs if not r.nonzero and r.source_ns > t_req_ns), None)
+            fz = next((r for r in recs if not r.nonzero and r.source_ns > t_req_ns), None)
             if fz is None:
                 v.append(Violation(label, f"cycle {i}: no zero velocity command after stop"))
                 continue
             # publication order (one writer keeps it): nothing but zeros after the zero
             # that the stop published, hence also after the response it sent next
-            later = [r for r, _ in recs if r.source_ns > fz.source_ns and r.nonzero]
+            later = [r for r in recs if r.source_ns > fz.source_ns and r.nonzero]
             if later:
                 v.append(Violation(label, f"cycle {i}: {len(later)} non-zero velocity "
                                    "commands published after the stop's zero command"))
-            # taken here after the response but published before the zero: rclpy's
-            # executor took the service response before older queued messages
-            reordered += sum(1 for r, a in recs if a and r.nonzero
-                             and r.source_ns < fz.source_ns)
             before_resp += fz.source_ns <= t_resp_ns
             if state != 4:
                 v.append(Violation(label, f"cycle {i}: state {state} after stop, not STOPPED"))
@@ -250,7 +256,6 @@ def stop_cycles(camp: _Campaign, label: str, nominal: float, n: int):
             delays_pub.append(d)
             delays_recv.append((fz.received_ns - t_req_ns) * 1e-6)
             over_period += d > period * 1e3
-    rig.stop_future = None
     rig.trigger("resume")
     for u in camp._unsafe_since(t_start):
         v.append(Violation(label, "unsafe velocity", f"{u['problem']}: {u['data']}"))
@@ -261,15 +266,8 @@ def stop_cycles(camp: _Campaign, label: str, nominal: float, n: int):
            f"{_fmt(sr['median'], ' ms', 2)}; -> response median "
            f"{_fmt(ss['median'], ' ms', 2)}; zero published before the response arrived "
            f"{before_resp}/{sp['n']}")
-    if reordered:
-        camp.notes.append(
-            f"{label}: {reordered} non-zero velocity command(s) published before the stop "
-            "were taken by the campaign's executor after the service response (rclpy does "
-            "not keep the order across a subscription and a client); by DDS source "
-            "timestamp every command published after the stop's zero was zero.")
     camp.case(label, f"tpik/stop during motion at rate_hz {nominal:g}; every velocity "
               "command published after the stop's zero (so after the response) must be "
               "zero", done, v, fig,
               stop_to_zero_published_ms=sp, stop_to_zero_received_ms=sr,
-              stop_to_response_ms=ss, delays_over_one_period=over_period,
-              taken_after_response_but_published_before=reordered)
+              stop_to_response_ms=ss, delays_over_one_period=over_period)

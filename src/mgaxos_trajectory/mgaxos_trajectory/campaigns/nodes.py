@@ -51,10 +51,19 @@ the previous one's effect was seen. ``t_pub`` = ``time.time_ns()`` just before `
 (also the command's header stamp). The velocity command *produced by* it is the first one on
 ``mgaxos/velocity_controller/commands`` whose DDS source timestamp is later than ``t_pub``
 and which matches it (non-zero after a move, all zeros after a HOLD): every earlier one still
-shows the previous command. ``e2e`` = its DDS reception timestamp in the campaign process
+shows the previous command. ``e2e`` = its reception timestamp in the campaign process
 minus ``t_pub`` (command transport + wait for the next control tick + solve + velocity
-transport); ``in_node`` = its source timestamp (the tpik node's publish) minus ``t_pub``.
-Both clocks are this host's system clock (MessageInfo timestamps of rmw_cyclonedds_cpp). The
+transport + the take here: rmw_cyclonedds_cpp stamps "reception" when the message is taken,
+and the campaign's recorder takes every ``POLL_PERIOD`` = 2 ms, so up to 2 ms of it is the
+recorder's); ``in_node`` = its source timestamp (the tpik node's publish) minus ``t_pub``.
+Both clocks are this host's system clock (MessageInfo timestamps of rmw_cyclonedds_cpp).
+
+**The recorder is polled.** Velocity commands and statuses come at 1 kHz each; taken through
+an rclpy executor, each message cost the campaign ~0.3 ms of Python (a wait-set rebuild), the
+recorder took ~75 % of a core and starved the nodes it measured (2-core host). Its
+subscriptions live on a node that is never spun; a thread takes what queued every 2 ms
+(:mod:`mgaxos_trajectory.ros.campaign_rig`). Each rate case reports the CPU of tpik,
+servo_sim and the campaign process over its window. The
 wait for the tick is uniform in [0, 1/rate] (random pauses between samples decorrelate the
 phase), so the median is about half a period plus transport.
 
@@ -153,8 +162,9 @@ def _report(camp: _Campaign, duration, domain_id, seed, wall, exit_codes, error,
     notes = list(camp.notes)
     notes.append("Latency: move/HOLD commands published one at a time; the velocity command "
                  "produced is the first one with a later DDS source timestamp that matches "
-                 "(non-zero / all zeros); e2e = its DDS reception time here - publish time, in "
-                 "node = its source time - publish time (module docstring).")
+                 "(non-zero / all zeros); e2e = its take time here (the recorder polls every "
+                 "2 ms) - publish time, in node = its source time - publish time (module "
+                 "docstring).")
     notes.append("Rate: from TpikStatus header stamps (the tpik node's clock) while tracking a "
                  "moving 100 Hz command stream.")
     if error:

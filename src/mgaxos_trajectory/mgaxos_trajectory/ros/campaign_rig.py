@@ -22,6 +22,7 @@ from rcl_interfaces.srv import (
     SetParameters,
     SetParametersAtomically,
 )
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -36,6 +37,23 @@ from mgaxos_msgs.msg import TaskCommand, TpikStatus
 from ..campaigns.node_cases import NOT_SET, _paper_model, hold_command, valid_command
 from ..campaigns.node_measure import VelocityRecord, velocity_problem
 from ..campaigns.node_processes import _config_dir, _Proc
+
+#: Queue depth of the polled recorders (1 s of a 1 kHz topic); how often they are polled [s].
+RECORDER_DEPTH = 1000
+POLL_PERIOD = 0.002
+
+
+def _never(msg) -> None:  # the polled subscriptions' callback, never called (never spun)
+    raise AssertionError("a polled subscription was spun")
+
+
+def _received_mono(info) -> float:
+    """time.monotonic() of a message's reception (its MessageInfo received_timestamp, this
+    host's system clock [ns]); now where the middleware gives no stamp. rmw_cyclonedds_cpp
+    stamps reception at the take, so here that is the poll: up to POLL_PERIOD late."""
+    now_mono, now_ns = time.monotonic(), time.time_ns()
+    received = int(info.get("received_timestamp", 0) or 0)
+    return now_mono - max(0.0, (now_ns - received) * 1e-9) if received > 0 else now_mono
 
 
 class _Rig:
@@ -60,7 +78,6 @@ class _Rig:
         # recorders (guarded by lock)
         self.velocities: list[VelocityRecord] = []
         self.vel_mono: list[float] = []
-        self.vel_after_stop: list[bool] = []
         self.unsafe: list[dict[str, Any]] = []
         self.statuses: list[tuple] = []  # (mono, stamp_s, state, message, rejected, solve_time)
         self.last_status = None
@@ -68,24 +85,18 @@ class _Rig:
         self.js_stamp_ns: list[int] = []  # their header stamps (the servo's clock)
         self.rosout: list[tuple] = []  # (mono, level, text)
         self.commands_seen: list[float] = []  # mono of every TaskCommand on the topic
-        self.stop_future = None
         self._start_node()
         self.model = _paper_model()
 
     def _start_node(self) -> None:
-        """The rclpy node: publishers, recorder subscriptions, service clients, and the
-        executor spinning in a daemon thread (rclpy's signal handlers off: the campaign's
-        main handles SIGTERM)."""
+        """The rclpy nodes: publishers, service clients and the /rosout recorder on one,
+        spun by an executor in a daemon thread (rclpy's signal handlers off: the campaign's
+        main handles SIGTERM); the high-rate recorders on another, polled (:meth:`_poll`)."""
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("node_campaign")
         n = self.node
         self.cmd_pub = n.create_publisher(TaskCommand, "mgaxos/task_command", 10)
         self.goal_pub = n.create_publisher(TaskCommand, "trajectory_generator/goal", 10)
-        n.create_subscription(Float64MultiArray, "mgaxos/velocity_controller/commands",
-                              self._on_velocity, 1000)
-        n.create_subscription(TpikStatus, "mgaxos/tpik_status", self._on_status, 1000)
-        n.create_subscription(JointState, "joint_states", self._on_joint_state, 1000)
-        n.create_subscription(TaskCommand, "mgaxos/task_command", self._on_command, 1000)
         n.create_subscription(Log, "/rosout", self._on_rosout,
                               QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.clients = {
@@ -98,28 +109,56 @@ class _Rig:
             "list": n.create_client(ListParameters, "tpik/list_parameters"),
             "servo_set": n.create_client(SetParameters, "servo_sim/set_parameters"),
         }
+        # Velocity commands and statuses come at up to 1 kHz each. Through an executor every
+        # message costs a wait-set rebuild (~0.3 ms of Python here): the recorder took 3/4 of
+        # a core and starved the nodes it measured on a 2-core host. This node is never spun;
+        # a thread takes what queued every POLL_PERIOD (queues hold 1000 messages, 1 s).
+        self.recorder = rclpy.create_node("node_campaign_recorder")
+        r = self.recorder
+        self._polled = [
+            (r.create_subscription(Float64MultiArray, "mgaxos/velocity_controller/commands",
+                                   _never, RECORDER_DEPTH), self._on_velocity),
+            (r.create_subscription(TpikStatus, "mgaxos/tpik_status", _never, RECORDER_DEPTH),
+             self._on_status),
+            (r.create_subscription(JointState, "joint_states", _never, RECORDER_DEPTH),
+             self._on_joint_state),
+            (r.create_subscription(TaskCommand, "mgaxos/task_command", _never, RECORDER_DEPTH),
+             self._on_command),
+        ]
+        self._poll_stop = threading.Event()
+        self.poll_thread = threading.Thread(target=self._poll, daemon=True)
+        self.poll_thread.start()
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(n)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
 
+    def _poll(self) -> None:
+        while not self._poll_stop.is_set():
+            for sub, handler in self._polled:
+                try:
+                    with sub.handle:
+                        while (taken := sub.handle.take_message(sub.msg_type, sub.raw)):
+                            handler(taken[0], taken[1])
+                except InvalidHandle:  # destroyed while shutting down
+                    return
+            self._poll_stop.wait(POLL_PERIOD)
+
     # -- recorders -------------------------------------------------------------------------
     def _on_velocity(self, msg, info) -> None:
-        mono = time.monotonic()
+        mono = _received_mono(info)
         data = tuple(msg.data)
         rec = VelocityRecord(int(info["source_timestamp"]), int(info["received_timestamp"]),
                              any(x != 0.0 for x in data))
         problem = velocity_problem(data, self.limits.max_velocity)
-        fut = self.stop_future
         with self.lock:
             self.velocities.append(rec)
             self.vel_mono.append(mono)
-            self.vel_after_stop.append(fut is not None and fut.done())
             if problem is not None:
                 self.unsafe.append({"t": mono, "problem": problem, "data": list(data)})
 
     def _on_status(self, msg, info) -> None:
-        mono = time.monotonic()
+        mono = _received_mono(info)
         st = msg.header.stamp
         rec = (mono, st.sec + 1e-9 * st.nanosec, int(msg.state), msg.message,
                int(msg.rejected_commands), float(msg.solve_time))
@@ -127,17 +166,17 @@ class _Rig:
             self.statuses.append(rec)
             self.last_status = msg
 
-    def _on_joint_state(self, msg) -> None:
-        rec = (time.monotonic(), np.array(msg.position, dtype=float),
+    def _on_joint_state(self, msg, info) -> None:
+        rec = (_received_mono(info), np.array(msg.position, dtype=float),
                np.array(msg.velocity, dtype=float))
         st = msg.header.stamp
         with self.lock:
             self.joint_states.append(rec)
             self.js_stamp_ns.append(st.sec * 1_000_000_000 + st.nanosec)
 
-    def _on_command(self, msg) -> None:
+    def _on_command(self, msg, info) -> None:
         with self.lock:
-            self.commands_seen.append(time.monotonic())
+            self.commands_seen.append(_received_mono(info))
 
     def _on_rosout(self, msg) -> None:
         if msg.name != "tpik":
@@ -183,8 +222,11 @@ class _Rig:
 
     def shutdown(self) -> dict[str, int | None]:
         codes = {name: p.stop() for name, p in self.procs.items()}
+        self._poll_stop.set()
+        self.poll_thread.join(timeout=2.0)
         try:
             self.executor.shutdown(timeout_sec=2.0)
+            self.recorder.destroy_node()
             self.node.destroy_node()
         finally:
             self.rclpy.try_shutdown()
