@@ -34,7 +34,13 @@ from mgaxos_kinematics.control import (
 )
 from mgaxos_kinematics.dh import JOINT_NAMES, LENGTH_RANGES, LinkLengths
 from mgaxos_kinematics.limits import JointLimits
-from mgaxos_kinematics.ros.params import LogThrottle, ParameterError, ParamSpec, merge_parameters
+from mgaxos_kinematics.ros.params import (
+    LogThrottle,
+    ParameterError,
+    ParamSpec,
+    merge_parameters,
+    next_deadline,
+)
 from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
 from mgaxos_kinematics.tpik import TpikConfig, TpikResult
 
@@ -851,3 +857,21 @@ def test_control_link_reports_loss_once_and_the_return():
     assert link.state == "up" and link.check(6.2) is None
     with pytest.raises(ValueError):
         goal_logic.ControlLink(0.0)
+
+
+# ============================================================================ the cycle's schedule
+def test_next_deadline_keeps_the_grid_and_skips_missed_deadlines():
+    # on time (or early): one period on
+    assert next_deadline(10.0, 10.0002, 0.001) == pytest.approx(10.001)
+    # late by less than a period: still the next grid point, so the rate holds
+    assert next_deadline(10.0, 10.0009, 0.001) == pytest.approx(10.001)
+    # ran 2.5 periods late: the deadlines missed are skipped, the grid kept
+    nxt = next_deadline(10.0, 10.0035, 0.001)
+    assert nxt == pytest.approx(10.004) and nxt > 10.0035
+    # exactly on a later grid point: the one after it, never a deadline already past
+    for k in range(2, 200):
+        now = 10.0 + k * 0.001
+        assert now < next_deadline(10.0, now, 0.001) <= now + 0.001 + 1e-12
+    for bad in (0.0, -0.001, math.inf, math.nan):
+        with pytest.raises(ValueError):
+            next_deadline(10.0, 10.0, bad)

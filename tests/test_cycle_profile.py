@@ -144,7 +144,8 @@ def _report() -> dict:
                      "rmw": "rmw_cyclonedds_cpp", "python": "3.11.2", "numpy": "1.24.2",
                      "numba": True, "cpus": 2, "load_average_start": [0.1, 0, 0],
                      "load_average_end": [0.2, 0, 0], "seconds": 8.0, "rate_hz": 1000.0},
-            "measurements": [m], "parts": timer.rows(1, 0.005), "notes": ["a note"]}
+            "measurements": [m], "parts": {"tpik node (parts timed)": timer.rows(1, 0.005)},
+            "notes": ["a note"]}
 
 
 def test_measurement_and_render():
@@ -155,6 +156,7 @@ def test_measurement_and_render():
     assert m["cpu_fraction"] == pytest.approx(0.003 / 0.0045)
     text = cycle_parts.render(report)
     assert "| tpik node (parts timed) | 666.7 | 1.000 / " in text
+    assert "per control cycle: tpik node (parts timed)" in text
     assert "| solve | 3000.0 | 1 | 3000.0 |" in text
     assert "| &nbsp;&nbsp;publish | 1000.0 | 1 | 1000.0 |" in text  # nested: indented
     assert "| the rest: executor, DDS threads, timers | 2000.0 |" in text
@@ -191,10 +193,15 @@ def test_smoke_run_under_ros(tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     report = json.loads((tmp_path / "cycle_profile.json").read_text())
     assert [m["name"].split(":")[0] for m in report["measurements"]] == [
-        "sleep floor", "rclpy executor floor", "tpik node (parts timed)"]
+        "sleep floor", "rclpy timer floor", "run_node cycle loop floor",
+        "tpik node, rclpy timer (as composed)",
+        "tpik node, run_node cycle loop (as tpik_node runs)"]
     assert all(m["rate"]["n"] > 10 for m in report["measurements"])
-    parts = {p["part"]: p for p in report["parts"]}
-    assert parts["tick"]["calls"] > 10 and parts["velocity_publish"]["calls"] > 10
-    assert parts["total"]["us_per_cycle"] > parts["tick"]["us_per_cycle"] > 0
-    assert "tpik state at the end: TRACKING" in report["notes"][0]
-    assert set(report["other_cpu_fraction"]) == {"servo_sim", "command stream"}
+    assert len(report["parts"]) == 2
+    for rows in report["parts"].values():
+        parts = {p["part"]: p for p in rows}
+        assert parts["tick"]["calls"] > 10 and parts["velocity_publish"]["calls"] > 10
+        assert parts["total"]["us_per_cycle"] > parts["tick"]["us_per_cycle"] > 0
+    for t in report["tpik"]:
+        assert t["state"] == "TRACKING"
+        assert set(t["other_cpu_fraction"]) == {"servo_sim", "command stream"}

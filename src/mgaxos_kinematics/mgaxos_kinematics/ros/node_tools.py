@@ -6,8 +6,8 @@
   one validated whole set, applied all-or-nothing; :func:`integers_as_doubles` lets ``ros2
   param set`` give ``5`` for a double.
 * The signal-safe main: :func:`run_node` (spin until SIGINT / SIGTERM / shutdown, then the
-  node's ``on_exit`` with the context still valid) and :func:`take_pending` (empty a
-  subscription's queue in one callback).
+  node's ``on_exit`` with the context still valid; optionally run the node's control cycle at
+  its deadlines) and :func:`take_pending` (empty a subscription's queue in one callback).
 * Throttled logging and callback load: :class:`LogThrottle`, :class:`CallbackLoad`.
 * Loopback DDS set-up: :func:`use_loopback_dds`.
 
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -31,7 +32,14 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from .dds import use_loopback_dds
-from .params import CallbackLoad, LogThrottle, ParameterError, ParamSpec, merge_parameters
+from .params import (
+    CallbackLoad,
+    LogThrottle,
+    ParameterError,
+    ParamSpec,
+    merge_parameters,
+    next_deadline,
+)
 
 __all__ = [
     "SPIN_POLL_PERIOD",
@@ -43,9 +51,11 @@ __all__ = [
     "descriptor_for",
     "integers_as_doubles",
     "merge_parameters",
+    "next_deadline",
     "parameter_changes",
     "parameter_value",
     "run_node",
+    "spin_step",
     "take_pending",
     "use_loopback_dds",
 ]
@@ -143,8 +153,17 @@ SPIN_POLL_PERIOD = 0.05
 
 
 def run_node(factory: Callable[[], Node], on_exit: Callable[[Node], None] | None = None,
-             args=None) -> None:
+             args=None, cycle: Callable[[Node], float] | None = None) -> None:
     """Create the node with ``factory`` and spin it until Ctrl-C, SIGTERM or shutdown.
+
+    ``cycle``, if given, is the node's periodic control cycle, run by this loop at its
+    deadlines (:func:`next_deadline`), the first one at once: ``cycle(node)`` runs one cycle
+    and returns the period [s] to the next, so a rate changed by a parameter applies from the
+    next deadline. Between deadlines the executor handles the node's callbacks, waiting at
+    most until the next deadline. An rclpy timer would do the same at about 0.15 ms more per
+    cycle on the 2-core test host: every callback it runs triggers the executor's guard
+    condition, so each cycle costs two wait-set rebuilds in Python, while a spin that times
+    out costs one (docs/method.md, "Where a 1 kHz cycle goes").
 
     SIGINT and SIGTERM are handled here, not by rclpy, and the handler only *records* the
     request: the spin loop below looks at it between callbacks. Two earlier designs failed:
@@ -174,8 +193,12 @@ def run_node(factory: Callable[[], Node], on_exit: Callable[[Node], None] | None
         node = factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        deadline = time.monotonic()
         while not requested.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_POLL_PERIOD)
+            if cycle is None:
+                executor.spin_once(timeout_sec=SPIN_POLL_PERIOD)
+            else:
+                deadline = spin_step(executor, node, cycle, deadline)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -197,6 +220,18 @@ def run_node(factory: Callable[[], Node], on_exit: Callable[[Node], None] | None
                     pass
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def spin_step(executor: SingleThreadedExecutor, node: Node, cycle: Callable[[Node], float],
+              deadline: float) -> float:
+    """One step of :func:`run_node`'s loop with a control cycle: the cycle if it is due at
+    ``deadline`` (time.monotonic() [s]), returning the next deadline; else the executor's
+    ready callbacks, waiting for them until the deadline at most, returning it unchanged."""
+    now = time.monotonic()
+    if now >= deadline:
+        return next_deadline(deadline, now, cycle(node))
+    executor.spin_once(timeout_sec=min(deadline - now, SPIN_POLL_PERIOD))
+    return deadline
 
 
 def take_pending(subscription, limit: int) -> list:

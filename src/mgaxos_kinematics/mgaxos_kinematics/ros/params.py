@@ -9,6 +9,7 @@
   change all-or-nothing.
 * :class:`LogThrottle`: rate-limited logging with a count of what was suppressed;
   :class:`CallbackLoad`: callbacks and time per input, logged on exit.
+* :func:`next_deadline`: the schedule of a periodic control cycle (as an rcl timer keeps it).
 
 Import these through :mod:`mgaxos_kinematics.ros.node_tools` in a node; rclpy-free code (the
 nodes' logic modules, tests) imports them from here.
@@ -23,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CallbackLoad", "LogThrottle", "ParamSpec", "ParameterError", "merge_parameters"]
+__all__ = ["CallbackLoad", "LogThrottle", "ParamSpec", "ParameterError", "merge_parameters",
+           "next_deadline"]
 
 
 # ============================================================================ logging
@@ -48,6 +50,23 @@ class LogThrottle:
             return None
         self._last[key] = now
         return self._suppressed.pop(key, 0)
+
+
+def next_deadline(deadline: float, now: float, period: float) -> float:
+    """The deadline [s] after ``deadline`` for a cycle of ``period`` [s] that ran at ``now``.
+
+    One period on, as an rcl timer schedules its callback; a cycle that ran later than that
+    skips the deadlines it missed (the first one after ``now`` on the same grid) rather than
+    running them back to back on the same inputs. ``period`` must be positive and finite.
+    """
+    if not (period > 0.0 and math.isfinite(period)):
+        raise ValueError(f"period must be positive and finite, not {period!r}")
+    nxt = deadline + period
+    if nxt <= now:
+        nxt += period * (math.floor((now - nxt) / period) + 1)
+        if nxt <= now:  # rounding of the division
+            nxt += period
+    return nxt
 
 
 class CallbackLoad:

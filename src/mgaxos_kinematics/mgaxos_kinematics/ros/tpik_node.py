@@ -20,11 +20,14 @@ Interfaces (names relative to the node's namespace, all remappable):
                                                task command received after it
 =============================================  ================================================
 
-The control loop runs on a timer at ``rate_hz`` (default 100 Hz) on the latest joint state and
-the latest valid command. It publishes zero velocities (and says why in the status) when no
-command was received, the last one is older than ``command_timeout``, the joint states are
-older than ``joint_state_timeout``, the node is stopped, or anything goes wrong. Every vector
-is checked (finite, within the velocity limits) right before it is published.
+The control cycle runs at ``rate_hz`` (default 100 Hz) on the latest joint state and the
+latest valid command. As its own process (``tpik_node``) the spin loop runs it at its deadlines
+(``run_node(..., cycle=...)``: one wait-set rebuild a cycle instead of an rclpy timer's two);
+a ``TpikNode()`` composed into another executor schedules it with an rclpy timer. It
+publishes zero velocities (and says why in the status) when no command was received, the last
+one is older than ``command_timeout``, the joint states are older than
+``joint_state_timeout``, the node is stopped, or anything goes wrong. Every vector is checked
+(finite, within the velocity limits) right before it is published.
 
 Parameters: see :func:`mgaxos_kinematics.control.settings.tpik_param_specs` (defaults from dh.py,
 limits.py and TpikConfig; deployment choices in config/tpik.yaml). ``ros2 param set`` of any of
@@ -88,7 +91,9 @@ def velocity_message(velocities) -> Float64MultiArray:
 class TpikNode(Node):
     """The TPIK velocity solver as a ROS 2 node (see the module docstring)."""
 
-    def __init__(self, node_name: str = "tpik", **kwargs) -> None:
+    def __init__(self, node_name: str = "tpik", *, timer: bool = True, **kwargs) -> None:
+        """``timer=False``: no rclpy timer; whoever spins the node calls :meth:`control_cycle`
+        at its deadlines (``main`` does, through ``run_node``)."""
         super().__init__(node_name, **kwargs)
         self._specs = tpik_param_specs()
         self._spec_names = {s.name for s in self._specs}
@@ -119,7 +124,8 @@ class TpikNode(Node):
         warm = self._core.warm_up()
         kernels = "compiled kernels" if settings.model.compiled else "numpy"
         self.get_logger().info(f"solver ready in {warm:.2f} s ({kernels})")
-        self._timer = self.create_timer(1.0 / settings.rate_hz, self._on_timer)
+        self._timer = (self.create_timer(1.0 / settings.rate_hz, self._on_timer) if timer
+                       else None)
         self._last_state: int | None = None
         self.add_pre_set_parameters_callback(integers_as_doubles(self._specs))
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -206,15 +212,20 @@ class TpikNode(Node):
         self._load.add("joint_states", len(batch), time.monotonic() - t0)
 
     def _on_timer(self) -> None:
-        # The executor runs a ready timer before ready subscriptions. After this process was
-        # kept off the CPU, the cycle must decide on the inputs that queued meanwhile, not
-        # hold on the older ones as stale: take them first (a take of an empty queue costs
-        # microseconds).
+        self.control_cycle()
+
+    def control_cycle(self) -> float:
+        """One control cycle: inputs, solve, publish; returns the control period [s] in force."""
+        # A cycle due runs before ready subscriptions (the executor runs a ready timer first,
+        # and so does run_node's loop). After this process was kept off the CPU, the cycle
+        # must decide on the inputs that queued meanwhile, not hold on the older ones as
+        # stale: take them first (a take of an empty queue costs microseconds).
         self._take_commands([])
         self._take_joint_states([])
         t0 = time.monotonic()
         self._publish(self._core.tick(t0))
         self._load.add("control_cycle", 1, time.monotonic() - t0)
+        return 1.0 / self._core.settings.rate_hz
 
     def log_callback_load(self) -> None:
         """Log where this node's time went, per input (on exit)."""
@@ -251,7 +262,7 @@ class TpikNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         old_rate = self._core.settings.rate_hz
         self._core.apply(settings)
-        if settings.rate_hz != old_rate:
+        if settings.rate_hz != old_rate and self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / settings.rate_hz, self._on_timer)
         for warning in settings.warnings:
@@ -262,7 +273,8 @@ class TpikNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run mgaxos_kinematics tpik_node``."""
-    run_node(TpikNode, on_exit=_on_exit, args=args)
+    run_node(lambda: TpikNode(timer=False), on_exit=_on_exit, args=args,
+             cycle=TpikNode.control_cycle)
 
 
 def _on_exit(node: TpikNode) -> None:

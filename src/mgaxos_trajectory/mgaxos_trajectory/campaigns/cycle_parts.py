@@ -5,11 +5,12 @@ named parts wrapped around callables, the deadline loop of the sleep floor, and 
 from __future__ import annotations
 
 import itertools
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+from mgaxos_kinematics.ros.params import next_deadline
 
 from .node_measure import rate_from_stamps
 from .node_report import _fmt
@@ -108,9 +109,9 @@ class PartTimer:
 def deadline_loop(seconds: float, period: float, work: Callable[[], None] = lambda: None,
                   clock: Callable[[], float] = time.monotonic,
                   sleep: Callable[[float], None] = time.sleep) -> list[float]:
-    """Run ``work`` every ``period`` for ``seconds`` sleeping to absolute deadlines, as an rcl
-    timer schedules its callback: a wake later than the next deadline skips the deadlines
-    missed (no burst of catch-up cycles on the same inputs). Returns each cycle's start."""
+    """Run ``work`` every ``period`` for ``seconds`` sleeping to absolute deadlines
+    (:func:`mgaxos_kinematics.ros.params.next_deadline`, the tpik node's schedule: a late
+    cycle skips the deadlines it missed). Returns each cycle's start."""
     if not (period > 0 and seconds > 0):
         raise ValueError("period and seconds must be positive")
     t0 = clock()
@@ -125,9 +126,7 @@ def deadline_loop(seconds: float, period: float, work: Callable[[], None] = lamb
             continue
         starts.append(now)
         work()
-        deadline += period
-        if deadline <= now:  # late by more than a period: the next deadline after now
-            deadline += period * (math.floor((now - deadline) / period) + 1)
+        deadline = next_deadline(deadline, now, period)
 
 
 def measurement(name: str, stamps: Sequence[float], cpu_seconds: float,
@@ -141,7 +140,8 @@ def measurement(name: str, stamps: Sequence[float], cpu_seconds: float,
 
 
 def render(report: dict[str, Any]) -> str:
-    """The profile as Markdown: the rate table (floors and the node), then the node's parts."""
+    """The profile as Markdown: the rate table (floors and the node), then, per node
+    measurement, where its CPU went (``report["parts"]``: measurement name -> part rows)."""
     m = report["meta"]
     lines = [
         "# TPIK control cycle profile (issue 12)", "",
@@ -160,14 +160,15 @@ def render(report: dict[str, Any]) -> str:
             f"| {row['name']} | {_fmt(r['rate_hz'], '', 1)} | {_fmt(p['median'], '', 3)} / "
             f"{_fmt(p['p99'], '', 3)} / {_fmt(p['max'], '', 2)} | {row.get('late', '-')} | "
             f"{_fmt(100 * row['cpu_fraction'], '', 0)} | {_fmt(row['cpu_us_per_cycle'], '', 0)} |")
-    lines += ["", "Where the tpik node's CPU goes, per control cycle (indented parts are inside "
-              "the one above them):", "", "| part | us per cycle | calls | us per call |",
-              "| --- | ---: | ---: | ---: |"]
-    for row in report["parts"]:
-        label = row["label"] if row["top_level"] else f"&nbsp;&nbsp;{row['label']}"
-        calls = "" if row["calls"] is None else str(row["calls"])
-        lines.append(f"| {label} | {_fmt(row['us_per_cycle'], '', 1)} | {calls} | "
-                     f"{_fmt(row['us_per_call'], '', 1)} |")
+    for name, parts in report["parts"].items():
+        lines += ["", f"Where the CPU goes, per control cycle: {name} (indented parts are "
+                  "inside the one above them):", "",
+                  "| part | us per cycle | calls | us per call |", "| --- | ---: | ---: | ---: |"]
+        for row in parts:
+            label = row["label"] if row["top_level"] else f"&nbsp;&nbsp;{row['label']}"
+            calls = "" if row["calls"] is None else str(row["calls"])
+            lines.append(f"| {label} | {_fmt(row['us_per_cycle'], '', 1)} | {calls} | "
+                         f"{_fmt(row['us_per_call'], '', 1)} |")
     lines += ["", *[f"- {n}" for n in report["notes"]], ""]
     return "\n".join(lines)
 

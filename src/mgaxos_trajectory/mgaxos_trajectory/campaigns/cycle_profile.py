@@ -5,7 +5,7 @@
 
 Run it under ROS 2 Jazzy after ``colcon build`` and ``source install/setup.bash``, on a host
 with nothing else running. DDS stays on loopback as in the node campaign
-(:mod:`.nodes`), in a domain of its own. Three measurements, one after the other, each for
+(:mod:`.nodes`), in a domain of its own. Five measurements, one after the other, each for
 ``--seconds`` at ``--rate-hz``:
 
 ==============================  ==============================================================
@@ -13,13 +13,18 @@ sleep floor                     a plain Python loop sleeping to absolute deadlin
                                 skipping missed ones as an rcl timer does: how late this host
                                 wakes a sleeping process. No loop that sleeps between cycles
                                 can be steadier on this host.
-rclpy executor floor            an rclpy node with nothing but an empty timer, spun as
-                                ``run_node`` spins every node of this project: rclpy's own
-                                CPU and jitter per cycle.
-tpik node (parts timed)         the tpik node (``TpikNode``, ``config/tpik.yaml``) in this
-                                process, tracking the node campaign's moving 100 Hz command
-                                stream (a child process) against a ``servo_sim`` process; its
-                                methods wrapped with timers (:class:`.cycle_parts.PartTimer`).
+rclpy timer floor               an rclpy node with nothing but an empty rclpy timer, spun
+                                by a SingleThreadedExecutor: rclpy's own CPU and jitter per
+                                cycle when a timer drives it (two wait-set rebuilds a cycle).
+run_node cycle loop floor       the same node with an empty control cycle run at its
+                                deadlines by ``run_node``'s loop, as ``tpik_node`` runs its
+                                cycle (one rebuild a cycle).
+tpik node, rclpy timer          the tpik node (``TpikNode``, ``config/tpik.yaml``) in this
+                                process, as composed into an executor (its own rclpy timer),
+                                tracking the node campaign's moving 100 Hz command stream (a
+                                child process) against a ``servo_sim`` process; its methods
+                                wrapped with timers (:class:`.cycle_parts.PartTimer`).
+tpik node, run_node cycle loop  the same, spun as its executable ``tpik_node`` spins it.
 ==============================  ==============================================================
 
 The parts table divides the tpik process's CPU over the window by its control cycles: each
@@ -67,7 +72,7 @@ def _spawn(argv: list[str], log: Path) -> subprocess.Popen:
 
 
 def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[str, Any]:
-    """The three measurements (needs ROS 2 and the built packages); returns the report."""
+    """The five measurements (needs ROS 2 and the built packages); returns the report."""
     os.environ.update(_loopback_environment(domain_id))
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     os.environ.pop("ROS_STATIC_PEERS", None)
@@ -82,16 +87,19 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
     cycle_rig.init(["--ros-args", "--params-file", str(config / "tpik.yaml")])
     procs: dict[str, subprocess.Popen] = {}
     try:
-        rows.append(cycle_rig.executor_floor(seconds, rate_hz))
+        rows.append(cycle_rig.executor_floor(seconds, rate_hz, loop=False))
+        rows.append(cycle_rig.executor_floor(seconds, rate_hz, loop=True))
         servo = Path(get_package_prefix("mgaxos_servo_sim")) / "lib/mgaxos_servo_sim/servo_sim_node"
         procs["servo_sim"] = _spawn([str(servo), "--ros-args", "-r", "__node:=servo_sim",
                                      "--params-file", str(config / "servo_sim.yaml")],
                                     log_dir / "servo_sim.log")
         procs["command stream"] = _spawn(
             [sys.executable, "-m", __spec__.name, "--stream",
-             str(seconds + cycle_rig.TRACKING_TIMEOUT + cycle_rig.WARM_UP + 10.0)],
+             str(2 * (seconds + cycle_rig.WARM_UP) + cycle_rig.TRACKING_TIMEOUT + 10.0)],
             log_dir / "stream.log")
-        tpik = cycle_rig.tpik_cycle(seconds, rate_hz, {k: p.pid for k, p in procs.items()})
+        pids = {k: p.pid for k, p in procs.items()}
+        tpik = [cycle_rig.tpik_cycle(seconds, rate_hz, pids, loop=False),
+                cycle_rig.tpik_cycle(seconds, rate_hz, pids, loop=True)]
     finally:
         for p in procs.values():
             p.terminate()
@@ -101,15 +109,17 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
             except subprocess.TimeoutExpired:
                 p.kill()
         cycle_rig.shutdown()
-    rows.append(tpik["row"])
-    notes = [f"tpik state at the end: {tpik['state']}; task commands rejected in the window: "
-             f"{tpik['rejected']}.",
-             "CPU of the other processes over the tpik window [% of a core]: " + ", ".join(
-                 f"{k} {'n/a' if v is None else f'{100 * v:.0f}'}"
-                 for k, v in tpik["other_cpu_fraction"].items()) + ".",
-             "Cycle stamps: the start of every TpikCore.tick (the control timer's callback "
-             "takes the queued inputs first); the floors' stamps are their callbacks' starts.",
-             "'periods > 1.5 periods' counts the periods longer than 1.5 nominal periods."]
+    rows += [t["row"] for t in tpik]
+    notes = []
+    for t in tpik:
+        others = ", ".join(f"{k} {'n/a' if v is None else f'{100 * v:.0f}'}"
+                           for k, v in t["other_cpu_fraction"].items())
+        notes.append(f"{t['row']['name']}: state at the end {t['state']}; task commands "
+                     f"rejected {t['rejected']}; CPU of the other processes meanwhile "
+                     f"[% of a core]: {others}.")
+    notes += ["Cycle stamps: the start of every TpikCore.tick (the control cycle takes the "
+              "queued inputs first); the floors' stamps are their callbacks' starts.",
+              "'periods > 1.5 periods' counts the periods longer than 1.5 nominal periods."]
     return {
         "meta": {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "seconds": seconds,
                  "rate_hz": rate_hz, "domain_id": domain_id,
@@ -120,8 +130,8 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
                  "load_average_start": list(load_start),
                  "load_average_end": list(os.getloadavg())},
         "measurements": rows,
-        "parts": tpik["parts"],
-        "other_cpu_fraction": tpik["other_cpu_fraction"],
+        "parts": {t["row"]["name"]: t["parts"] for t in tpik},
+        "tpik": [{k: v for k, v in t.items() if k not in ("row", "parts")} for t in tpik],
         "notes": notes,
     }
 

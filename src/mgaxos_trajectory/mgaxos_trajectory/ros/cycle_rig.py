@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 
 from mgaxos_kinematics.control import STATE_NAMES, STATE_TRACKING
 from mgaxos_kinematics.ros import tpik_node
-from mgaxos_kinematics.ros.node_tools import SPIN_POLL_PERIOD
+from mgaxos_kinematics.ros.node_tools import SPIN_POLL_PERIOD, spin_step
 from mgaxos_msgs.msg import TaskCommand
 
 from ..campaigns.cycle_parts import PartTimer, late_periods, measurement
@@ -29,27 +29,46 @@ TRACKING_TIMEOUT = 30.0
 WARM_UP = 2.0
 
 
-def _spin_for(executor: SingleThreadedExecutor, seconds: float, until=lambda: False) -> None:
-    """Spin as :func:`mgaxos_kinematics.ros.node_tools.run_node` spins a node."""
-    t_end = time.monotonic() + seconds
-    while time.monotonic() < t_end and not until():
-        executor.spin_once(timeout_sec=SPIN_POLL_PERIOD)
+class _Spinner:
+    """Spins one node as :func:`mgaxos_kinematics.ros.node_tools.run_node` does: with its
+    control ``cycle`` at the cycle's deadlines, or (``cycle`` None) its timers' own."""
+
+    def __init__(self, executor: SingleThreadedExecutor, node: Node, cycle=None) -> None:
+        self.executor, self.node, self.cycle = executor, node, cycle
+        self.deadline = time.monotonic()
+
+    def spin_for(self, seconds: float, until=lambda: False) -> None:
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end and not until():
+            if self.cycle is None:
+                self.executor.spin_once(timeout_sec=SPIN_POLL_PERIOD)
+            else:
+                self.deadline = spin_step(self.executor, self.node, self.cycle, self.deadline)
 
 
-def executor_floor(seconds: float, rate_hz: float) -> dict[str, Any]:
-    """An rclpy node with one empty timer at ``rate_hz``, spun like every node here."""
+def executor_floor(seconds: float, rate_hz: float, loop: bool) -> dict[str, Any]:
+    """An rclpy node doing nothing at ``rate_hz``: an empty rclpy timer (``loop`` False, as a
+    node composed into an executor) or an empty control cycle run by run_node's loop."""
     node = Node("cycle_floor")
     starts: list[float] = []
-    node.create_timer(1.0 / rate_hz, lambda: starts.append(time.monotonic()))
+
+    def empty_cycle(_node=None) -> float:
+        starts.append(time.monotonic())
+        return 1.0 / rate_hz
+
+    if not loop:
+        node.create_timer(1.0 / rate_hz, empty_cycle)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    spinner = _Spinner(executor, node, empty_cycle if loop else None)
+    name = ("run_node cycle loop floor: empty cycle" if loop
+            else "rclpy timer floor: empty timer")
     try:
-        _spin_for(executor, 0.5)
+        spinner.spin_for(0.5)
         starts.clear()
         t0, c0 = time.monotonic(), time.process_time()
-        _spin_for(executor, seconds)
-        row = measurement("rclpy executor floor: empty timer", starts,
-                          time.process_time() - c0, time.monotonic() - t0)
+        spinner.spin_for(seconds)
+        row = measurement(name, starts, time.process_time() - c0, time.monotonic() - t0)
     finally:
         executor.remove_node(node)
         node.destroy_node()
@@ -72,34 +91,39 @@ def _wrap_tpik(timer: PartTimer, node: tpik_node.TpikNode) -> None:
     timer.wrap(node._status_pub, "publish", "status_publish", "status published")
 
 
-def tpik_cycle(seconds: float, rate_hz: float, others: dict[str, int]) -> dict[str, Any]:
-    """The tpik node in this process at ``rate_hz``, its parts timed while it tracks.
+def tpik_cycle(seconds: float, rate_hz: float, others: dict[str, int],
+               loop: bool = True) -> dict[str, Any]:
+    """The tpik node in this process at ``rate_hz``, its parts timed while it tracks: spun as
+    its executable spins it (``loop``: run_node's cycle loop) or, composed, by its own rclpy
+    timer.
 
     The caller has started rclpy (with config/tpik.yaml), servo_sim and the command stream.
-    Returns the measurement row, the
-    part rows, the node's state at the end and the CPU fraction of the ``others`` processes
-    (name: pid) over the same window.
+    Returns the measurement row, the part rows, the node's state at the end and the CPU
+    fraction of the ``others`` processes (name: pid) over the same window.
     """
-    node = tpik_node.TpikNode(parameter_overrides=[Parameter("rate_hz", value=float(rate_hz))])
+    node = tpik_node.TpikNode(timer=not loop,
+                              parameter_overrides=[Parameter("rate_hz", value=float(rate_hz))])
     timer = PartTimer(time.perf_counter)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    spinner = _Spinner(executor, node, tpik_node.TpikNode.control_cycle if loop else None)
     try:
         _wrap_tpik(timer, node)
-        _spin_for(executor, TRACKING_TIMEOUT, lambda: node._last_state == STATE_TRACKING)
+        spinner.spin_for(TRACKING_TIMEOUT, lambda: node._last_state == STATE_TRACKING)
         if node._last_state != STATE_TRACKING:
             raise RuntimeError("the tpik node never tracked the command stream (state "
                                f"{STATE_NAMES.get(node._last_state, node._last_state)})")
-        _spin_for(executor, WARM_UP)
+        spinner.spin_for(WARM_UP)
         timer.reset()
         rejected0 = node.core.rejected_commands
         o0 = {name: _cpu_seconds(pid) for name, pid in others.items()}
         t0, c0 = time.monotonic(), time.process_time()
-        _spin_for(executor, seconds)
+        spinner.spin_for(seconds)
         cpu, wall = time.process_time() - c0, time.monotonic() - t0
         o1 = {name: _cpu_seconds(pid) for name, pid in others.items()}
         starts = timer.stamps("tick")
-        row = measurement("tpik node (parts timed)", starts, cpu, wall)
+        row = measurement("tpik node, run_node cycle loop (as tpik_node runs)" if loop
+                          else "tpik node, rclpy timer (as composed)", starts, cpu, wall)
         row["late"] = late_periods(starts, 1.0 / rate_hz)
         parts = timer.rows(max(len(starts), 1), cpu)
         state = STATE_NAMES.get(node._last_state, str(node._last_state))
