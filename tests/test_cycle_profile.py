@@ -202,6 +202,7 @@ def test_smoke_run_under_ros(tmp_path):
         parts = {p["part"]: p for p in rows}
         assert parts["tick"]["calls"] > 10 and parts["velocity_publish"]["calls"] > 10
         assert parts["total"]["us_per_cycle"] > parts["tick"]["us_per_cycle"] > 0
+    assert all(0.0 < report["startup_s"][k] < 60.0 for k in ("cold", "warm"))
     for t in report["tpik"]:
         assert t["state"] == "TRACKING"
         assert set(t["other_cpu_fraction"]) == {"servo_sim", "command stream"}

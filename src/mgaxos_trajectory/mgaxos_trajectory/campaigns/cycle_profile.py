@@ -27,6 +27,10 @@ tpik node, rclpy timer          the tpik node (``TpikNode``, ``config/tpik.yaml`
 tpik node, run_node cycle loop  the same, spun as its executable ``tpik_node`` spins it.
 ==============================  ==============================================================
 
+Before them, the start-up of ``tpik_node`` (the installed executable) to its first velocity
+command, cold (numba's cache empty: ``NUMBA_CACHE_DIR`` a new directory, so the kernels are
+compiled) and warm (the same directory again: the kernels are loaded).
+
 The parts table divides the tpik process's CPU over the window by its control cycles: each
 wrapped part, then *the rest* (CPU minus the top-level parts): rclpy's executor rebuilding its
 wait set every spin, Cyclone DDS's threads in this process, and the wrappers themselves
@@ -43,6 +47,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -86,7 +91,14 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
     rows = [_sleep_floor(seconds, rate_hz)]
     cycle_rig.init(["--ros-args", "--params-file", str(config / "tpik.yaml")])
     procs: dict[str, subprocess.Popen] = {}
+    startup: dict[str, float | None] = {}
     try:
+        tpik_exe = Path(get_package_prefix("mgaxos_kinematics")) / "lib/mgaxos_kinematics/tpik_node"
+        with tempfile.TemporaryDirectory(prefix="mgaxos-numba-") as cache:
+            for which in ("cold", "warm"):
+                startup[which] = cycle_rig.startup(
+                    [str(tpik_exe), "--ros-args", "--params-file", str(config / "tpik.yaml")],
+                    Path(cache), log_dir / f"tpik-startup-{which}.log")
         rows.append(cycle_rig.executor_floor(seconds, rate_hz, loop=False))
         rows.append(cycle_rig.executor_floor(seconds, rate_hz, loop=True))
         servo = Path(get_package_prefix("mgaxos_servo_sim")) / "lib/mgaxos_servo_sim/servo_sim_node"
@@ -117,6 +129,10 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
         notes.append(f"{t['row']['name']}: state at the end {t['state']}; task commands "
                      f"rejected {t['rejected']}; CPU of the other processes meanwhile "
                      f"[% of a core]: {others}.")
+    notes.insert(0, "tpik_node start-up, process start -> its first velocity command here: "
+                    + ", ".join(f"{k} {'none' if v is None else f'{v:.2f} s'}"
+                                for k, v in startup.items())
+                    + " (cold: numba's cache empty, the kernels compiled; warm: loaded).")
     notes += ["Cycle stamps: the start of every TpikCore.tick (the control cycle takes the "
               "queued inputs first); the floors' stamps are their callbacks' starts.",
               "'periods > 1.5 periods' counts the periods longer than 1.5 nominal periods."]
@@ -132,6 +148,7 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
         "measurements": rows,
         "parts": {t["row"]["name"]: t["parts"] for t in tpik},
         "tpik": [{k: v for k, v in t.items() if k not in ("row", "parts")} for t in tpik],
+        "startup_s": startup,
         "notes": notes,
     }
 

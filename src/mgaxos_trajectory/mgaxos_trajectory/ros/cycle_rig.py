@@ -4,7 +4,10 @@ stream its child process publishes. Imported only when the profile runs."""
 
 from __future__ import annotations
 
+import os
+import subprocess
 import time
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -13,6 +16,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from mgaxos_kinematics.control import STATE_NAMES, STATE_TRACKING
 from mgaxos_kinematics.ros import tpik_node
@@ -27,6 +31,8 @@ from ..campaigns.node_processes import _cpu_seconds
 TRACKING_TIMEOUT = 30.0
 #: Time tracking before the parts are counted (numba kernels loaded, queues settled) [s].
 WARM_UP = 2.0
+#: Longest wait for a starting tpik_node's first velocity command [s].
+STARTUP_TIMEOUT = 60.0
 
 
 class _Spinner:
@@ -136,6 +142,36 @@ def tpik_cycle(seconds: float, rate_hz: float, others: dict[str, int],
                  else (o1[name] - o0[name]) / wall for name in others}
     return {"row": row, "parts": parts, "state": state, "rejected": rejected,
             "other_cpu_fraction": other_cpu}
+
+
+def startup(tpik_argv: list[str], cache_dir: Path, log: Path) -> float | None:
+    """Seconds from starting the ``tpik_node`` process (``tpik_argv``, numba's cache in
+    ``cache_dir``) to its first velocity command here; None if none came in STARTUP_TIMEOUT."""
+    node = Node("cycle_profile_startup")
+    got: list[float] = []
+    node.create_subscription(Float64MultiArray, "mgaxos/velocity_controller/commands",
+                             lambda m: got or got.append(time.monotonic()), 10)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir)}
+    try:
+        with open(log, "w") as f:
+            t0 = time.monotonic()
+            proc = subprocess.Popen(tpik_argv, env=env, stdout=f, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL)
+        try:
+            while not got and time.monotonic() - t0 < STARTUP_TIMEOUT and proc.poll() is None:
+                executor.spin_once(timeout_sec=0.01)
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+    return got[0] - t0 if got else None
 
 
 def init(args: list[str]) -> None:
