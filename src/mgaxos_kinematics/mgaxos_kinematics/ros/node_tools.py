@@ -160,10 +160,11 @@ def run_node(factory: Callable[[], Node], on_exit: Callable[[Node], None] | None
     deadlines (:func:`next_deadline`), the first one at once: ``cycle(node)`` runs one cycle
     and returns the period [s] to the next, so a rate changed by a parameter applies from the
     next deadline. Between deadlines the executor handles the node's callbacks, waiting at
-    most until the next deadline. An rclpy timer would do the same at about 0.15 ms more per
-    cycle on the 2-core test host: every callback it runs triggers the executor's guard
+    most until the next deadline. An rclpy timer would do the same at 0.08-0.25 ms more per
+    cycle on the 2-core test host: every callback the executor runs triggers its guard
     condition, so each cycle costs two wait-set rebuilds in Python, while a spin that times
-    out costs one (docs/method.md, "Where a 1 kHz cycle goes").
+    out costs one (docs/method.md, "Where a 1 kHz cycle goes"). The cycle runs on
+    time.monotonic(), as the node's timeouts do, not on the ROS clock.
 
     SIGINT and SIGTERM are handled here, not by rclpy, and the handler only *records* the
     request: the spin loop below looks at it between callbacks. Two earlier designs failed:
