@@ -235,7 +235,7 @@ def spin_step(executor: SingleThreadedExecutor, node: Node, cycle: Callable[[Nod
     return deadline
 
 
-def take_pending(subscription, limit: int) -> list:
+def take_pending(subscription, limit: int, with_info: bool = False) -> list:
     """The messages already queued on ``subscription``, oldest first, at most ``limit``.
 
     rclpy's executor takes one message per subscription per wait, and each wait costs far
@@ -244,7 +244,8 @@ def take_pending(subscription, limit: int) -> list:
     the one valid message among many bad ones. A callback that calls this after its own
     message empties the queue in one go, at the cost of a take each (the same
     ``take_message`` that the executor and ``rclpy.wait_for_message`` use). ``limit`` bounds
-    the time one callback can hold the executor.
+    the time one callback can hold the executor. ``with_info``: (message, MessageInfo dict)
+    pairs instead of the messages (source and reception stamps), for a recorder.
     """
     taken = []
     try:
@@ -253,7 +254,7 @@ def take_pending(subscription, limit: int) -> list:
                 info = subscription.handle.take_message(subscription.msg_type, subscription.raw)
                 if info is None:
                     break
-                taken.append(info[0])
+                taken.append(info if with_info else info[0])
     except InvalidHandle:  # destroyed while shutting down
         pass
     return taken

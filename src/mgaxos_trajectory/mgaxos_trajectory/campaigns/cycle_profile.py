@@ -45,7 +45,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -55,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from .cycle_parts import deadline_loop, late_periods, measurement, render
-from .node_processes import _config_dir, _loopback_environment
+from .node_processes import _config_dir, _loopback_environment, _Proc
 from .node_report import _has_numba, _jsonable
 
 __all__ = ["main", "run"]
@@ -68,12 +67,6 @@ def _sleep_floor(seconds: float, rate_hz: float) -> dict[str, Any]:
                       time.monotonic() - t0)
     row["late"] = late_periods(starts, 1.0 / rate_hz)
     return row
-
-
-def _spawn(argv: list[str], log: Path) -> subprocess.Popen:
-    with open(log, "w") as f:
-        return subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL)
 
 
 def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[str, Any]:
@@ -90,7 +83,7 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
     load_start = os.getloadavg()
     rows = [_sleep_floor(seconds, rate_hz)]
     cycle_rig.init(["--ros-args", "--params-file", str(config / "tpik.yaml")])
-    procs: dict[str, subprocess.Popen] = {}
+    procs: dict[str, _Proc] = {}
     startup: dict[str, float | None] = {}
     try:
         tpik_exe = Path(get_package_prefix("mgaxos_kinematics")) / "lib/mgaxos_kinematics/tpik_node"
@@ -102,24 +95,21 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
         rows.append(cycle_rig.executor_floor(seconds, rate_hz, loop=False))
         rows.append(cycle_rig.executor_floor(seconds, rate_hz, loop=True))
         servo = Path(get_package_prefix("mgaxos_servo_sim")) / "lib/mgaxos_servo_sim/servo_sim_node"
-        procs["servo_sim"] = _spawn([str(servo), "--ros-args", "-r", "__node:=servo_sim",
-                                     "--params-file", str(config / "servo_sim.yaml")],
-                                    log_dir / "servo_sim.log")
-        procs["command stream"] = _spawn(
+        procs["servo_sim"] = _Proc(
+            "servo_sim", [str(servo), "--ros-args", "-r", "__node:=servo_sim", "--params-file",
+                          str(config / "servo_sim.yaml")], dict(os.environ),
+            log_dir / "servo_sim.log")
+        procs["command stream"] = _Proc(
+            "command stream",
             [sys.executable, "-m", __spec__.name, "--stream",
              str(2 * (seconds + cycle_rig.WARM_UP) + cycle_rig.TRACKING_TIMEOUT + 10.0)],
-            log_dir / "stream.log")
+            dict(os.environ), log_dir / "stream.log")
         pids = {k: p.pid for k, p in procs.items()}
         tpik = [cycle_rig.tpik_cycle(seconds, rate_hz, pids, loop=False),
                 cycle_rig.tpik_cycle(seconds, rate_hz, pids, loop=True)]
     finally:
         for p in procs.values():
-            p.terminate()
-        for p in procs.values():
-            try:
-                p.wait(5.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
+            p.stop()
         cycle_rig.shutdown()
     rows += [t["row"] for t in tpik]
     notes = []

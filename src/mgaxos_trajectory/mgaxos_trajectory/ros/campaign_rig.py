@@ -22,7 +22,6 @@ from rcl_interfaces.srv import (
     SetParameters,
     SetParametersAtomically,
 )
-from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -32,6 +31,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from mgaxos_kinematics.limits import JointLimits
+from mgaxos_kinematics.ros.node_tools import take_pending
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
 
 from ..campaigns.node_cases import NOT_SET, _paper_model, hold_command, valid_command
@@ -136,12 +136,8 @@ class _Rig:
     def _poll(self) -> None:
         while not self._poll_stop.is_set():
             for sub, handler in self._polled:
-                try:
-                    with sub.handle:
-                        while (taken := sub.handle.take_message(sub.msg_type, sub.raw)):
-                            handler(taken[0], taken[1])
-                except InvalidHandle:  # destroyed while shutting down
-                    return
+                for msg, info in take_pending(sub, RECORDER_DEPTH, with_info=True):
+                    handler(msg, info)
             self._poll_stop.wait(POLL_PERIOD)
 
     # -- recorders -------------------------------------------------------------------------

@@ -5,7 +5,6 @@ stream its child process publishes. Imported only when the profile runs."""
 from __future__ import annotations
 
 import os
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -25,7 +24,7 @@ from mgaxos_msgs.msg import TaskCommand
 
 from ..campaigns.cycle_parts import PartTimer, late_periods, measurement
 from ..campaigns.node_cases import _circle, _paper_model, valid_command
-from ..campaigns.node_processes import _cpu_seconds
+from ..campaigns.node_processes import _cpu_seconds, _Proc
 
 #: Longest wait for the tpik node to track the stream before the measurement [s].
 TRACKING_TIMEOUT = 30.0
@@ -155,19 +154,13 @@ def startup(tpik_argv: list[str], cache_dir: Path, log: Path) -> float | None:
     executor.add_node(node)
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir)}
     try:
-        with open(log, "w") as f:
-            t0 = time.monotonic()
-            proc = subprocess.Popen(tpik_argv, env=env, stdout=f, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL)
+        t0 = time.monotonic()
+        proc = _Proc("tpik_node", tpik_argv, env, log)
         try:
-            while not got and time.monotonic() - t0 < STARTUP_TIMEOUT and proc.poll() is None:
+            while not got and time.monotonic() - t0 < STARTUP_TIMEOUT and proc.alive():
                 executor.spin_once(timeout_sec=0.01)
         finally:
-            proc.terminate()
-            try:
-                proc.wait(5.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+            proc.stop()
     finally:
         executor.remove_node(node)
         node.destroy_node()
