@@ -187,3 +187,114 @@ def link_transform(row: DHRow, theta: float) -> np.ndarray:
             [0.0, 0.0, 0.0, 1.0],
         ]
     )
+
+
+# ============================================================================ force sensors
+#: The three six-axis force/torque sensors of the MGA (paper, Section VIII), proximal first.
+SENSOR_NAMES: tuple[str, ...] = ("upper_arm", "forearm", "handle")
+
+#: D-H frame each sensor is fixed to: the upper-arm cuff rides link 4 (after humeral
+#: rotation), the forearm cuff link 6 (after pronation, so that the wearer's pronation effort
+#: reaches joint 6), the handle sensor link 8 (the handle).
+SENSOR_FRAMES: dict[str, int] = {"upper_arm": 4, "forearm": 6, "handle": 8}
+
+#: Largest force [N] and torque [N m] a sensor reading may report: beyond them a reading is
+#: absurd (a broken cable, a wrong scale), not a person, and is refused. Six-axis sensors of
+#: this size saturate at a few hundred newtons.
+MAX_SENSOR_FORCE = 500.0
+MAX_SENSOR_TORQUE = 50.0
+
+
+class SensorPlacementError(ValueError):
+    """A force sensor placement is invalid; the message names the field."""
+
+
+@dataclass(frozen=True)
+class SensorPlacement:
+    """Where one force/torque sensor sits on its link.
+
+    The sensor's origin is ``along`` of the way along its limb segment, from the proximal
+    joint point to the distal one (upper arm: shoulder S to elbow E; forearm: E to wrist W;
+    handle: o_8 to the handle point H), plus ``offset`` [m] in the link's D-H frame
+    (SENSOR_FRAMES). Its axes are those of that frame, so a wrench it reports is in the link
+    frame. A fraction rather than metres, so that a cuff stays on the limb when the passive
+    lengths are adjusted to a wearer.
+
+    Attributes:
+        along: fraction of the segment length from its proximal point, in [0, 1].
+        offset: (x, y, z) [m] in the link frame, each within +/- MAX_SENSOR_OFFSET.
+    """
+
+    along: float
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def validated(self, name: str) -> SensorPlacement:
+        """A copy with floats, or SensorPlacementError naming ``<name>.along`` / ``.offset``."""
+        try:
+            along = float(self.along)
+            offset = tuple(float(v) for v in self.offset)
+        except (TypeError, ValueError) as exc:
+            raise SensorPlacementError(f"sensor '{name}': along and offset must be numbers, "
+                                       f"got {self.along!r}, {self.offset!r}") from exc
+        if not (math.isfinite(along) and 0.0 <= along <= 1.0):
+            raise SensorPlacementError(f"sensor '{name}'.along must be in [0, 1], got {along}")
+        if len(offset) != 3 or not all(math.isfinite(v) and abs(v) <= MAX_SENSOR_OFFSET
+                                       for v in offset):
+            raise SensorPlacementError(
+                f"sensor '{name}'.offset must be 3 finite values within +/-"
+                f"{MAX_SENSOR_OFFSET} m, got {self.offset}")
+        return SensorPlacement(along, offset)
+
+
+#: A sensor's origin lies at most this far off its limb segment [m].
+MAX_SENSOR_OFFSET = 0.15
+
+#: Default placements: the cuffs at the middle of the upper arm and 60 % down the forearm
+#: (where an orthosis straps a limb: its muscle belly, clear of the joints), the handle
+#: sensor at the handle point, so that the handle wrench is the wrench of tasks 2 and 3.
+DEFAULT_SENSORS: dict[str, SensorPlacement] = {
+    "upper_arm": SensorPlacement(0.5),
+    "forearm": SensorPlacement(0.6),
+    "handle": SensorPlacement(1.0),
+}
+
+
+def segment_points(name: str, rows: tuple[DHRow, ...], hand: float) -> tuple:
+    """(proximal, distal) points [m] of sensor ``name``'s limb segment, in its link frame.
+
+    From the D-H rows (modified convention, frame k's origin is o_k): the upper arm runs from
+    S = o_3 = o_4 - d_4 z_4 to E = o_5; the forearm from E = o_6 - d_6 z_6 to W = o_6; the
+    handle from o_8 to H = o_8 + Lh x_8.
+    """
+    zero = np.zeros(3)
+    if name == "upper_arm":
+        r5 = rows[4]
+        elbow = np.array([r5.a, -math.sin(r5.alpha) * r5.d, math.cos(r5.alpha) * r5.d])
+        return np.array([0.0, 0.0, -rows[3].d]), elbow
+    if name == "forearm":
+        return np.array([0.0, 0.0, -rows[5].d]), zero
+    if name == "handle":
+        return zero, np.array([hand, 0.0, 0.0])
+    raise SensorPlacementError(f"unknown sensor '{name}' (known: {', '.join(SENSOR_NAMES)})")
+
+
+def sensor_origins(
+    placements: dict[str, SensorPlacement], rows: tuple[DHRow, ...], hand: float
+) -> np.ndarray:
+    """(3, 3) origin of each sensor (SENSOR_NAMES order) in its link frame [m].
+
+    Raises:
+        SensorPlacementError: for a missing, unknown or invalid placement.
+    """
+    unknown = set(placements) - set(SENSOR_NAMES)
+    if unknown:
+        raise SensorPlacementError(f"unknown sensors {sorted(unknown)} "
+                                   f"(known: {', '.join(SENSOR_NAMES)})")
+    out = np.empty((len(SENSOR_NAMES), 3))
+    for i, name in enumerate(SENSOR_NAMES):
+        if name not in placements:
+            raise SensorPlacementError(f"no placement for sensor '{name}'")
+        p = placements[name].validated(name)
+        a, b = segment_points(name, rows, hand)
+        out[i] = a + p.along * (b - a) + np.array(p.offset)
+    return out

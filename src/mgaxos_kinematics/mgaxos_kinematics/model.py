@@ -31,12 +31,15 @@ import numpy as np
 
 from . import _compiled
 from .dh import (
+    DEFAULT_SENSORS,
     L1,
     L2,
     LW,
     N_JOINTS,
     LinkLengths,
+    SensorPlacement,
     dh_table,
+    sensor_origins,
     validate_lengths,
 )
 from .limits import JointLimits
@@ -195,10 +198,13 @@ class ExoskeletonModel:
             -z0 (gravity), the paper's vertical reference plane.
         l1, l2: fixed scapula geometry [m]; wrist_offset: Lw [m].
         limits: joint limits used by the solvers and simulators.
+        sensors: force/torque sensor placements by name (dh.SENSOR_NAMES; default
+            dh.DEFAULT_SENSORS); their origins in the link frames are ``sensor_origins``.
         compiled: use the numba kernels for single configurations (None: when installed).
 
     Raises:
-        LinkLengthError: for invalid lengths; ValueError for a bad reference vector.
+        LinkLengthError: for invalid lengths; ValueError for a bad reference vector;
+        SensorPlacementError for a bad sensor placement.
     """
 
     def __init__(
@@ -211,6 +217,7 @@ class ExoskeletonModel:
         wrist_offset: float = LW,
         limits: JointLimits | None = None,
         compiled: bool | None = None,
+        sensors: dict[str, SensorPlacement] | None = None,
     ) -> None:
         self.lengths = lengths if lengths is not None else LinkLengths()
         self.length_warnings = validate_lengths(self.lengths, allow_out_of_range)
@@ -226,6 +233,9 @@ class ExoskeletonModel:
         self.l1, self.l2, self.wrist_offset = float(l1), float(l2), float(wrist_offset)
         self.limits = limits if limits is not None else JointLimits()
         self.dh = dh_table(self.lengths, self.l1, self.l2, self.wrist_offset)
+        self.sensors = dict(DEFAULT_SENSORS if sensors is None else sensors)
+        #: (3, 3) origin of each force sensor (dh.SENSOR_NAMES order) in its link frame [m]
+        self.sensor_origins = sensor_origins(self.sensors, self.dh, self.lengths.hand)
 
         alpha = np.array([r.alpha for r in self.dh])
         self._ca, self._sa = np.cos(alpha), np.sin(alpha)
