@@ -33,7 +33,7 @@ setup(
         ('share/ament_index/resource_index/packages', [_src('resource', PACKAGE)]),
         ('share/' + PACKAGE, [_src('package.xml')]),
     ],
-    install_requires=['numpy>=1.24'],
+    install_requires=['numpy>=1.24', 'pyyaml'],
     # 'fast': compiled kernels for the control step (optional; the numpy code is the fallback)
     extras_require={'test': ['pytest', 'hypothesis'], 'fast': ['numba>=0.59']},
     zip_safe=True,

@@ -15,7 +15,7 @@ One call of :meth:`TpikSolver.step` is one control period:
    the highest priority task when it is active"): the decrease counted is that of the total
    dq so far, so task i spends its own freedom holding m_i against the motion of the tasks
    above it; and no task, higher or lower, may take another task's index below
-   FLOOR_FRACTION (0.995) of its bound (to first order), while above that floor every task
+   FLOOR_FRACTION (0.99) of its bound (to first order), while above that floor every task
    follows its own command;
 4. safety: joints that would pass a hard stop (less the margin) are locked at the stop and the
    remaining tasks are re-solved without them; the joint velocity vector is scaled uniformly
@@ -332,8 +332,12 @@ class DifferentialIkSolver:
             self._servo_v = self._servo.next_velocity(self._servo_v, qd, dt)
 
     # -- the step ------------------------------------------------------------------------
-    def step(self, q, targets: TaskTargets, dt: float | None = None) -> TpikResult:
+    def step(self, q, targets: TaskTargets, dt: float | None = None,
+             kin: KinematicsBatch | None = None) -> TpikResult:
         """Joint velocities that move the tasks toward ``targets`` over one period.
+
+        ``kin``, when given, is ``model.evaluate(q[None])`` of this very ``q``, already
+        evaluated by the caller (the wearer stage): it is not evaluated again.
 
         Never raises for bad input: a rejected input gives zero velocities, ``ok=False`` and
         the reason in ``error``.
@@ -353,7 +357,8 @@ class DifferentialIkSolver:
             res.solve_time = time.perf_counter() - t0
             return res
 
-        kin = self.model.evaluate(q[None])
+        if kin is None:
+            kin = self.model.evaluate(q[None])
         servo = self._servo
         self._carried = servo.carried(self._servo_v) if servo.lags else None
         res = self._solve(q, kin, targets, dt)

@@ -1,0 +1,235 @@
+"""Admittance through the four tasks: the wearer's force on each task, and the task's motion.
+
+**Task forces.** The three sensor wrenches give the generalized joint force tau (8,) [N m]
+(:mod:`.sensors`). Task i of the hierarchy owns the joint directions of its projected
+Jacobian J^_i = J_i N_{i-1}; its generalized force f_i is the force on its own coordinates
+that does the same virtual work as tau for every motion task i can make without disturbing
+the tasks above it, qdot = pinv(J^_i) xdot_i (xdot_i in the range of J^_i):
+
+    f_i . xdot_i = tau . pinv(J^_i) xdot_i   for all such xdot_i
+    =>   f_i = pinv(J^_i)^T tau.                                               (A1)
+
+With the stacked Jacobian's factorization J^T = Q L^T (manipulability.py; J^_i = L_ii Q_i^T)
+this is f_i = L_ii^-T Q_i^T tau. Three properties follow (tests/test_admittance.py):
+
+* a wrench at the handle alone, (F, M), gives exactly f_position = F and f_rotation = M
+  (pinv(J^_i) lies in null(J_h) for every h < i, so the higher rows drop out), and nothing
+  to the SEW angle: the swivel is moved only by forces that swing the elbow about the
+  shoulder-wrist axis (the cuffs), the scapula by the joint-1 torque (shoulder elevation);
+* the row spaces of the J^_i are orthogonal, so with a full-rank stack tau = sum_i J^_i^T f_i:
+  the wearer's effort is split among the tasks without loss or double counting;
+* a task of lower priority receives only what the tasks above it cannot feel.
+
+**Admittance.** Each task's force drives a virtual mass-damper-spring in its coordinates,
+
+    M_i dv_i/dt + c D_i v_i + K_i (x_d,i - x_rest,i) = f_i,
+
+integrated implicitly in the damping (v+ = (M v + dt (f - K e)) / (M + dt c D): stable for any
+dt), with c >= 1 the passivity controller's factor (:class:`PassivityObserver`); v_i is the
+task's target rate and its integral x_d,i the target the TPIK tracks. Units: the position task
+in N, m/s, kg, N s/m, N/m; the rotation task in N m, rad/s, kg m^2, N m s/rad, N m/rad (base
+frame, angular velocity); the scapula and SEW tasks likewise in N m and rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from .manipulability import factorize
+from .tasks import TASK_NAMES
+
+__all__ = [
+    "AdmittanceConfig",
+    "PassivityObserver",
+    "TaskAdmittance",
+    "task_forces",
+]
+
+
+@dataclass(frozen=True)
+class TaskAdmittance:
+    """Virtual dynamics of one task (units per task: see the module docstring).
+
+    Attributes:
+        mass: virtual mass or inertia, > 0.
+        damping: virtual damping, >= 0.
+        stiffness: spring to the rest target, >= 0 (0: none, the arm stays where it is left).
+        max_speed: cap of |v| [m/s or rad/s], > 0 (wearer-mode speed limit of the task).
+        max_lead: the target may lead the measured task value by at most this [m or rad].
+    """
+
+    mass: float
+    damping: float
+    stiffness: float = 0.0
+    max_speed: float = 1.0
+    max_lead: float = 0.02
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            try:
+                v = float(v)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{f.name} must be a number, got {v!r}") from exc
+            low_ok = v > 0.0 if f.name in ("mass", "max_speed", "max_lead") else v >= 0.0
+            if not (math.isfinite(v) and low_ok):
+                rel = "> 0" if f.name in ("mass", "max_speed", "max_lead") else ">= 0"
+                raise ValueError(f"{f.name} must be finite and {rel}, got {v}")
+            object.__setattr__(self, f.name, v)
+
+
+def _default(name: str) -> TaskAdmittance:
+    return DEFAULT_ADMITTANCE[name]
+
+
+#: Defaults (assumptions, to be tuned per wearer): a handle that 20 N moves at 0.5 m/s with a
+#: 0.1 s time constant; a wrist as free in rotation; an elbow swivel and a scapula that respond
+#: to a few N m. Speed caps below the solver's joint velocity limit (1 rad/s).
+DEFAULT_ADMITTANCE: dict[str, TaskAdmittance] = {
+    "scapula": TaskAdmittance(mass=0.05, damping=2.0, max_speed=0.5, max_lead=0.05),
+    "position": TaskAdmittance(mass=2.0, damping=40.0, max_speed=0.5, max_lead=0.02),
+    "rotation": TaskAdmittance(mass=0.01, damping=0.3, max_speed=1.5, max_lead=0.1),
+    "sew": TaskAdmittance(mass=0.05, damping=1.5, max_speed=1.0, max_lead=0.1),
+}
+
+SCAPULA_MODES = ("admittance", "rhythm", "hold")
+
+
+@dataclass(frozen=True)
+class AdmittanceConfig:
+    """Wearer-mode settings of the four tasks.
+
+    Attributes:
+        tasks: TaskAdmittance per task name (TASK_NAMES).
+        scapula_mode: "admittance" (the scapula follows the wearer's shoulder elevation
+            effort, f_1 = tau_1), "rhythm" (it follows the scapulohumeral rhythm of the
+            upper-arm elevation: the controller needs a rule) or "hold" (held at its rest).
+        anti_windup: re-anchor a task held back by a manipulability bound, a joint limit, the
+            velocity limit or a fixture (never off on a person; for comparison runs).
+        passivity: run the passivity controller (never off on a person).
+        passivity_max_factor: largest damping factor the passivity controller may apply.
+        passivity_recovery: time constant [s] of the factor's return to 1 once passive.
+        energy_capacity: the observer forgets energy banked beyond this per port [J], so that
+            a long passive past cannot pay for a later active phase.
+    """
+
+    tasks: dict[str, TaskAdmittance] = field(
+        default_factory=lambda: dict(DEFAULT_ADMITTANCE))
+    scapula_mode: str = "admittance"
+    anti_windup: bool = True
+    passivity: bool = True
+    passivity_max_factor: float = 50.0
+    passivity_recovery: float = 2.0
+    energy_capacity: float = 0.2
+
+    def __post_init__(self) -> None:
+        tasks = dict(self.tasks)
+        unknown = set(tasks) - set(TASK_NAMES)
+        if unknown:
+            raise ValueError(f"tasks: unknown tasks {sorted(unknown)}")
+        for name in TASK_NAMES:
+            t = tasks.get(name, DEFAULT_ADMITTANCE[name])
+            if isinstance(t, dict):
+                try:
+                    t = TaskAdmittance(**t)
+                except (TypeError, ValueError) as exc:
+                    raise ValueError(f"tasks.{name}: {exc}") from None
+            if not isinstance(t, TaskAdmittance):
+                raise ValueError(f"tasks.{name} must be a TaskAdmittance, got {t!r}")
+            tasks[name] = t
+        object.__setattr__(self, "tasks", tasks)
+        if self.scapula_mode not in SCAPULA_MODES:
+            raise ValueError(f"scapula_mode must be one of {SCAPULA_MODES}, "
+                             f"got {self.scapula_mode!r}")
+        for name, low in (("passivity_max_factor", 1.0), ("passivity_recovery", 0.0),
+                          ("energy_capacity", 0.0)):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= low) or (low == 0.0 and v == 0.0):
+                raise ValueError(f"{name} must be finite and {'>=' if low else '>'} {low:g}, "
+                                 f"got {v}")
+            object.__setattr__(self, name, v)
+
+
+def task_forces(J: np.ndarray, blocks: list[slice], tau: np.ndarray, cutoff: float,
+                compiled: bool) -> np.ndarray:
+    """f_i = pinv(J^_i)^T tau (eq. A1) for the stacked active rows ``J`` (priority order).
+
+    Args:
+        J: (r, 8) stacked task Jacobian, rows of the active tasks in priority order.
+        blocks: each task's rows in J.
+        tau: (8,) generalized joint force [N m].
+        cutoff: singular values of J^_i at or below it are not inverted (the solver's).
+
+    Returns:
+        (r,) the task forces, stacked like the rows of J.
+    """
+    fac = factorize(J, blocks, cutoff, compiled)
+    if fac.full_rank:
+        y = fac.Q.T @ tau  # (r,)
+        f = np.empty(J.shape[0])
+        for b in blocks:
+            f[b] = fac.Linv[b, b].T @ y[b]
+        return f
+    # literally (A1), with SVD pseudo-inverses and the cut-off, as the solver's recursion
+    f = np.zeros(J.shape[0])
+    N = np.eye(J.shape[1])
+    for b in blocks:
+        U, S, Vt = np.linalg.svd(J[b] @ N, full_matrices=False)
+        keep = S > cutoff
+        if keep.any():
+            f[b] = U[:, keep] @ ((Vt[keep] @ tau) / S[keep])
+            N = N - Vt[keep].T @ Vt[keep]
+    return f
+
+
+class PassivityObserver:
+    """Energy at each sensor port, and the damping factor that keeps the arm passive.
+
+    The observer (Hannaford & Ryu 2002) integrates the power the wearer puts in at each port,
+    E_i += P_i dt with P_i = w_i . v_i (base frame: the wrench and the sensor's measured
+    twist). E_i < 0 means the arm has given the wearer energy it never received there: the
+    admittance, its servo lag and a stiff coupling together are active. The controller then
+    raises the admittance damping by the factor c that, at the present task velocities,
+    dissipates the deficit within one period:
+
+        c >= 1 + (-min_i E_i) / (dt sum_j D_j |v_j|^2),          c <= max_factor,
+
+    and lets c relax back to 1 with the time constant ``recovery`` while every E_i >= 0.
+    ``energy`` is the observer's (each E_i forgets what exceeds ``capacity``);
+    ``total_energy`` the plain integral, the figure a test of passivity reads.
+    """
+
+    def __init__(self, n_ports: int, capacity: float, max_factor: float,
+                 recovery: float) -> None:
+        self.capacity, self.max_factor, self.recovery = capacity, max_factor, recovery
+        self.energy = np.zeros(n_ports)
+        self.total_energy = np.zeros(n_ports)
+        self.factor = 1.0
+
+    def reset(self) -> None:
+        self.energy[:] = 0.0
+        self.total_energy[:] = 0.0
+        self.factor = 1.0
+
+    def update(self, power: np.ndarray, dt: float, dissipation: float, enabled: bool) -> float:
+        """Add one period's port ``power`` [W]; return the damping factor for the next.
+
+        Args:
+            dissipation: sum_j D_j |v_j|^2 [W] of the admittance at its present velocities.
+        """
+        self.total_energy += power * dt
+        np.minimum(self.energy + power * dt, self.capacity, out=self.energy)
+        if not enabled:
+            self.factor = 1.0
+            return 1.0
+        deficit = -float(self.energy.min())
+        if deficit > 0.0:
+            need = 1.0 + deficit / (dt * max(dissipation, 1e-9))
+            self.factor = min(max(self.factor, need), self.max_factor)
+        else:
+            self.factor = 1.0 + (self.factor - 1.0) * math.exp(-dt / self.recovery)
+        return self.factor
+
