@@ -111,7 +111,10 @@ class AdmittanceConfig:
             velocity limit or a fixture (never off on a person; for comparison runs).
         passivity: run the passivity controller (never off on a person).
         passivity_max_factor: largest damping factor the passivity controller may apply.
+        passivity_rise: time constant [s] of the factor's growth while a port is short of
+            energy (it multiplies by e every ``passivity_rise``).
         passivity_recovery: time constant [s] of the factor's return to 1 once passive.
+        passivity_margin: a port counts as short of energy below this [J] (>= 0).
         energy_capacity: the observer forgets energy banked beyond this per port [J], so that
             a long passive past cannot pay for a later active phase.
     """
@@ -122,7 +125,9 @@ class AdmittanceConfig:
     anti_windup: bool = True
     passivity: bool = True
     passivity_max_factor: float = 50.0
-    passivity_recovery: float = 2.0
+    passivity_rise: float = 0.03
+    passivity_recovery: float = 5.0
+    passivity_margin: float = 0.02
     energy_capacity: float = 0.2
 
     def __post_init__(self) -> None:
@@ -144,13 +149,22 @@ class AdmittanceConfig:
         if self.scapula_mode not in SCAPULA_MODES:
             raise ValueError(f"scapula_mode must be one of {SCAPULA_MODES}, "
                              f"got {self.scapula_mode!r}")
-        for name, low in (("passivity_max_factor", 1.0), ("passivity_recovery", 0.0),
-                          ("energy_capacity", 0.0)):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v >= low) or (low == 0.0 and v == 0.0):
-                raise ValueError(f"{name} must be finite and {'>=' if low else '>'} {low:g}, "
-                                 f"got {v}")
+        for name, low, strict in (("passivity_max_factor", 1.0, False),
+                                  ("passivity_rise", 0.0, True),
+                                  ("passivity_recovery", 0.0, True),
+                                  ("passivity_margin", 0.0, False),
+                                  ("energy_capacity", 0.0, True)):
+            try:
+                v = float(getattr(self, name))
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a number, got {getattr(self, name)!r}") \
+                    from None
+            if not (math.isfinite(v) and (v > low if strict else v >= low)):
+                raise ValueError(f"{name} must be finite and {'>' if strict else '>='} "
+                                 f"{low:g}, got {v}")
             object.__setattr__(self, name, v)
+        if self.passivity_margin >= self.energy_capacity:
+            raise ValueError("passivity_margin must be below energy_capacity")
 
 
 def task_forces(J: np.ndarray, blocks: list[slice], tau: np.ndarray, cutoff: float,
@@ -191,20 +205,25 @@ class PassivityObserver:
     The observer (Hannaford & Ryu 2002) integrates the power the wearer puts in at each port,
     E_i += P_i dt with P_i = w_i . v_i (base frame: the wrench and the sensor's measured
     twist). E_i < 0 means the arm has given the wearer energy it never received there: the
-    admittance, its servo lag and a stiff coupling together are active. The controller then
-    raises the admittance damping by the factor c that, at the present task velocities,
-    dissipates the deficit within one period:
+    admittance, its servo lag and a stiff coupling together are active (with a 10 kN/m
+    coupling, a 20 ms servo lag and 100 Hz, the default handle damping is several times too
+    low for stability). The controller raises the admittance damping by a factor c while a
+    port is short of energy (E_i below ``margin`` and still losing: P_i < 0), growing it by e
+    every ``rise`` seconds up to ``max_factor``; once no port is short it relaxes back to 1
+    with the time constant ``recovery``. A factor that grows until the loss stops, rather
+    than one computed to dissipate the deficit at once (Hannaford & Ryu's), finds the damping
+    the coupling needs instead of the largest one: dissipating a deficit within one period at
+    the small velocities of an oscillation's onset asks for a damping no wearer could move.
 
-        c >= 1 + (-min_i E_i) / (dt sum_j D_j |v_j|^2),          c <= max_factor,
-
-    and lets c relax back to 1 with the time constant ``recovery`` while every E_i >= 0.
-    ``energy`` is the observer's (each E_i forgets what exceeds ``capacity``);
-    ``total_energy`` the plain integral, the figure a test of passivity reads.
+    ``energy`` is the observer's (each E_i forgets what exceeds ``capacity``, so that a long
+    passive past cannot pay for a later active phase); ``total_energy`` the plain integral
+    since the start, the figure a test of passivity reads.
     """
 
-    def __init__(self, n_ports: int, capacity: float, max_factor: float,
-                 recovery: float) -> None:
-        self.capacity, self.max_factor, self.recovery = capacity, max_factor, recovery
+    def __init__(self, n_ports: int, capacity: float, max_factor: float, rise: float,
+                 recovery: float, margin: float) -> None:
+        self.capacity, self.max_factor = capacity, max_factor
+        self.rise, self.recovery, self.margin = rise, recovery, margin
         self.energy = np.zeros(n_ports)
         self.total_energy = np.zeros(n_ports)
         self.factor = 1.0
@@ -214,21 +233,18 @@ class PassivityObserver:
         self.total_energy[:] = 0.0
         self.factor = 1.0
 
-    def update(self, power: np.ndarray, dt: float, dissipation: float, enabled: bool) -> float:
-        """Add one period's port ``power`` [W]; return the damping factor for the next.
-
-        Args:
-            dissipation: sum_j D_j |v_j|^2 [W] of the admittance at its present velocities.
-        """
+    def update(self, power: np.ndarray, dt: float, enabled: bool) -> float:
+        """Add one period's port ``power`` [W] (dt [s]); return the damping factor for the
+        next period (1 when ``enabled`` is False: the observer still observes)."""
         self.total_energy += power * dt
         np.minimum(self.energy + power * dt, self.capacity, out=self.energy)
         if not enabled:
             self.factor = 1.0
             return 1.0
-        deficit = -float(self.energy.min())
-        if deficit > 0.0:
-            need = 1.0 + deficit / (dt * max(dissipation, 1e-9))
-            self.factor = min(max(self.factor, need), self.max_factor)
+        # a port whose banked energy is gone and which is losing energy right now
+        short = (self.energy < self.margin) & (power < 0.0)
+        if short.any():
+            self.factor = min(self.factor * math.exp(dt / self.rise), self.max_factor)
         else:
             self.factor = 1.0 + (self.factor - 1.0) * math.exp(-dt / self.recovery)
         return self.factor

@@ -112,9 +112,10 @@ class WearerController:
         self.scapula_rule = scapula_rule
         self.wrench_limits = wrench_limits
         self._set_rows()
-        self.observer = PassivityObserver(N_SENSORS, self.config.energy_capacity,
-                                          self.config.passivity_max_factor,
-                                          self.config.passivity_recovery)
+        c = self.config
+        self.observer = PassivityObserver(N_SENSORS, c.energy_capacity,
+                                          c.passivity_max_factor, c.passivity_rise,
+                                          c.passivity_recovery, c.passivity_margin)
         self.reset()
 
     def _set_rows(self) -> None:
@@ -191,8 +192,7 @@ class WearerController:
                             reason, time.perf_counter() - t0)
 
     def _result(self, res, targets, tau, force, held, blocked, power, dt, ok, error):
-        dissipation = float(self._D @ (self._v * self._v))
-        factor = self.observer.update(power, dt, dissipation, self.config.passivity)
+        factor = self.observer.update(power, dt, self.config.passivity)
         return WearerResult(res, targets, tau, force, self._v.copy(), held, blocked, power,
                             self.observer.total_energy.copy(), factor, ok, error)
 
