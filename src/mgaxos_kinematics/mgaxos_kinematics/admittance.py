@@ -1,24 +1,37 @@
 """Admittance through the four tasks: the wearer's force on each task, and the task's motion.
 
 **Task forces.** The three sensor wrenches give the generalized joint force tau (8,) [N m]
-(:mod:`.sensors`). Task i of the hierarchy owns the joint directions of its projected
-Jacobian J^_i = J_i N_{i-1}; its generalized force f_i is the force on its own coordinates
-that does the same virtual work as tau for every motion task i can make without disturbing
-the tasks above it, qdot = pinv(J^_i) xdot_i (xdot_i in the range of J^_i):
+(:mod:`.sensors`). The four tasks' coordinates x = (xi, p_h, R_h, phi) are, where the stacked
+Jacobian J (8 x 8, rows in priority order) has full rank, coordinates of the arm's
+configuration; the generalized force on them is the force f that does the same virtual work
+as tau for every motion:
 
-    f_i . xdot_i = tau . pinv(J^_i) xdot_i   for all such xdot_i
-    =>   f_i = pinv(J^_i)^T tau.                                               (A1)
+    f . xdot = tau . qdot   for all qdot (xdot = J qdot)   =>   tau = J^T f.          (A1)
 
-With the stacked Jacobian's factorization J^T = Q L^T (manipulability.py; J^_i = L_ii Q_i^T)
-this is f_i = L_ii^-T Q_i^T tau. Three properties follow (tests/test_admittance.py):
+In particular, for a motion that changes task i alone (the others held), f_i . xdot_i =
+tau . qdot. It is computed from the projected Jacobians J^_i = J_i N_{i-1} of the hierarchy,
+as the dual of the TPIK recursion (eq. 9), bottom-up instead of top-down:
 
-* a wrench at the handle alone, (F, M), gives exactly f_position = F and f_rotation = M
-  (pinv(J^_i) lies in null(J_h) for every h < i, so the higher rows drop out), and nothing
-  to the SEW angle: the swivel is moved only by forces that swing the elbow about the
-  shoulder-wrist axis (the cuffs), the scapula by the joint-1 torque (shoulder elevation);
-* the row spaces of the J^_i are orthogonal, so with a full-rank stack tau = sum_i J^_i^T f_i:
-  the wearer's effort is split among the tasks without loss or double counting;
-* a task of lower priority receives only what the tasks above it cannot feel.
+    f_n = pinv(J^_n)^T tau,     f_i = pinv(J^_i)^T (tau - sum_{j > i} J_j^T f_j),      (A2)
+
+since pinv(J^_i)^T J_j^T = 0 for j < i (pinv(J^_i) lies in the null space of the rows above)
+and = I for j = i: each task takes what is left of the wearer's effort once the tasks below
+it have taken theirs. With the factorization J^T = Q L^T of the solver (manipulability.py;
+J^_i = L_ii Q_i^T, pinv(J^_i) = Q_i L_ii^-1) (A2) is the back-substitution f = L^-T Q^T tau.
+With fewer than 8 active rows, (A2) gives the least-squares f (tau = J^T f + tau_0, tau_0
+orthogonal to every row: effort no task can feel, which the solver's motion never meets).
+What follows (tests/test_admittance.py):
+
+* a wrench (F, M) at the handle gives exactly f_position = F and f_rotation = M, and nothing
+  to the scapula or the SEW angle: the swivel is moved only by forces that swing the elbow
+  about the shoulder-wrist axis (the cuffs), the scapula by shoulder elevation effort (what
+  the cuffs do when the shoulder rises with the handle held); the handle tasks also receive
+  what the cuffs do along them (the whole arm's force);
+* the wearer's power is sum_i f_i . xdot_i exactly: if each task's virtual dynamics below is
+  passive and the arm follows its targets, the wearer meets a passive arm. (The top-down
+  dual pinv(J^_i)^T tau, which a task-priority reading suggests first, splits tau as well, but
+  its power sum_i f_i . (xdot_i - J_i qdot_(i-1)) does not close on the admittance's, and a
+  handle torque then pushes the handle's position.)
 
 **Admittance.** Each task's force drives a virtual mass-damper-spring in its coordinates,
 
@@ -169,7 +182,7 @@ class AdmittanceConfig:
 
 def task_forces(J: np.ndarray, blocks: list[slice], tau: np.ndarray, cutoff: float,
                 compiled: bool) -> np.ndarray:
-    """f_i = pinv(J^_i)^T tau (eq. A1) for the stacked active rows ``J`` (priority order).
+    """The generalized force f on the stacked task coordinates (eqs. A1-A2).
 
     Args:
         J: (r, 8) stacked task Jacobian, rows of the active tasks in priority order.
@@ -178,24 +191,25 @@ def task_forces(J: np.ndarray, blocks: list[slice], tau: np.ndarray, cutoff: flo
         cutoff: singular values of J^_i at or below it are not inverted (the solver's).
 
     Returns:
-        (r,) the task forces, stacked like the rows of J.
+        (r,) the task forces, stacked like the rows of J [N for the handle position, N m for
+        the angular tasks].
     """
     fac = factorize(J, blocks, cutoff, compiled)
     if fac.full_rank:
-        y = fac.Q.T @ tau  # (r,)
-        f = np.empty(J.shape[0])
-        for b in blocks:
-            f[b] = fac.Linv[b, b].T @ y[b]
-        return f
-    # literally (A1), with SVD pseudo-inverses and the cut-off, as the solver's recursion
-    f = np.zeros(J.shape[0])
+        return fac.Linv.T @ (fac.Q.T @ tau)  # f = L^-T Q^T tau
+    # (A2) literally, with SVD pseudo-inverses and the cut-off, as the solver's recursion
     N = np.eye(J.shape[1])
+    pinvs = []
     for b in blocks:
         U, S, Vt = np.linalg.svd(J[b] @ N, full_matrices=False)
         keep = S > cutoff
-        if keep.any():
-            f[b] = U[:, keep] @ ((Vt[keep] @ tau) / S[keep])
-            N = N - Vt[keep].T @ Vt[keep]
+        pinvs.append((U[:, keep], S[keep], Vt[keep]))
+        N = N - Vt[keep].T @ Vt[keep]
+    f = np.zeros(J.shape[0])
+    rest = np.array(tau, dtype=float)
+    for b, (U, S, Vt) in zip(reversed(blocks), reversed(pinvs), strict=True):
+        f[b] = U @ ((Vt @ rest) / S)  # pinv(J^_i)^T rest
+        rest = rest - J[b].T @ f[b]
     return f
 
 
