@@ -198,7 +198,7 @@ def test_task_admittance_refuses_bad_values_naming_them(bad, field):
 
 
 def test_admittance_config_refusals_name_the_field():
-    with pytest.raises(ValueError, match="tasks.position: mass"):
+    with pytest.raises(ValueError, match=r"tasks\.position: mass"):
         AdmittanceConfig(tasks={"position": {"mass": -1.0, "damping": 1.0}})
     with pytest.raises(ValueError, match="unknown tasks"):
         AdmittanceConfig(tasks={"elbow": TaskAdmittance(1.0, 1.0)})

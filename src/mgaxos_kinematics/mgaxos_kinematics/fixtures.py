@@ -165,19 +165,22 @@ class Fixtures:
         return cap
 
     def constrain(self, p: np.ndarray, target: np.ndarray, v: np.ndarray,
-                  ) -> tuple[np.ndarray, np.ndarray, bool]:
+                  coasting: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
         """The handle target and rate kept out of every wall.
 
         Args:
             p: measured handle position [m]; target: the task's target [m]; v: its rate [m/s].
+            coasting: how far [m] the handle still travels if commanded to stop now (a
+                lagging servo's carried motion): the barrier measures from where it stops.
 
         Returns:
             (target, rate, blocked): blocked when a wall took something away.
         """
         blocked = False
+        stop = p if coasting is None else p + coasting
         for w in self.walls:
             n = w.normal
-            d = w.distance(p)
+            d = min(w.distance(p), w.distance(stop))
             # the normal rate may not be below -d / T: approach slows as it nears the plane,
             # and inside it (d < 0) the rate is pushed out
             vmin = -d / w.approach_time

@@ -166,7 +166,7 @@ class WearerController:
         sk = sensor_kinematics(self.model, kin)
         tau = joint_torques(sk, w)
         power = sk.port_power(w, qd)
-        targets, force, blocked, names = self._admit(q, kin, tau, dt)
+        targets, force, blocked, names = self._admit(q, qd, kin, tau, dt)
         stage = time.perf_counter() - t0
         res = self.solver.step(q, targets, dt, kin=kin)
         t1 = time.perf_counter()
@@ -201,7 +201,7 @@ class WearerController:
         return float(q[0]), kin.handle_position[0], kin.handle_rotation[0], \
             float(kin.sew_angle[0])
 
-    def _admit(self, q, kin: KinematicsBatch, tau: np.ndarray, dt: float):
+    def _admit(self, q, qd, kin: KinematicsBatch, tau: np.ndarray, dt: float):
         """The admittance's targets for this period: (targets, task forces (8,), wall
         blocked, names of the active tasks in priority order)."""
         cfg = self.config
@@ -240,32 +240,35 @@ class WearerController:
         if not sew_on:
             v[7] = 0.0
         self._cap(v, p)
-        # targets
-        self._p = self._p + v[1:4] * dt
-        self._R = so3.exp(v[4:7] * dt) @ self._R
-        if sew_on:
-            self._phi = so3.wrap_angle(self._phi + v[7] * dt)
-        scapula_rate = float(v[0])
-        if cfg.scapula_mode == "admittance":
-            self._xi += v[0] * dt
-        elif cfg.scapula_mode == "rhythm":
-            self._xi, scapula_rate = self.scapula_rule(q, np.zeros(8))
-            v[0] = scapula_rate
-        else:
-            self._xi, scapula_rate = self._rest[0], 0.0
-            v[0] = 0.0
+        if cfg.scapula_mode == "rhythm":
+            self._xi, v[0] = self.scapula_rule(q, qd)
+        elif cfg.scapula_mode == "hold":
+            self._xi, v[0] = self._rest[0], 0.0
         lim = self.model.limits
         self._xi = min(max(self._xi, float(lim.safe_lower[0])), float(lim.safe_upper[0]))
         blocked = False
         if self.fixtures.walls:
-            self._p, v[1:4], blocked = self.fixtures.constrain(p, self._p, v[1:4])
+            # a first-order servo still travels qd tau after a zero command (servo_model.py)
+            tau_s = self.solver.config.servo_time_constant
+            coast = J[1:4] @ qd * tau_s if tau_s > 0.0 else None
+            self._p, v[1:4], blocked = self.fixtures.constrain(p, self._p, v[1:4], coast)
         self._clamp_leads(xi, p, R, phi)
         self._v = v
+        # this period's targets are where the virtual dynamics is now, with its new rate: a
+        # target already advanced by v dt would lead by a period, and the solver's error term
+        # would drive the task (1 + K dt) times too fast (as teleop/logic.py explains)
         targets = TaskTargets(
             scapula=self._xi, handle_position=self._p.copy(), handle_rotation=self._R.copy(),
-            sew_angle=self._phi if sew_on else None, scapula_rate=scapula_rate,
+            sew_angle=self._phi if sew_on else None, scapula_rate=float(v[0]),
             handle_linear_velocity=v[1:4].copy(), handle_angular_velocity=v[4:7].copy(),
             sew_rate=float(v[7]) if sew_on else 0.0)
+        # ... and the next period's, unless anti-windup re-anchors them
+        self._p = self._p + v[1:4] * dt
+        self._R = so3.exp(v[4:7] * dt) @ self._R
+        if sew_on:
+            self._phi = so3.wrap_angle(self._phi + v[7] * dt)
+        if cfg.scapula_mode == "admittance":
+            self._xi += float(v[0]) * dt
         return targets, force, blocked, names
 
     def _spring_error(self) -> np.ndarray:
