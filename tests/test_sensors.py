@@ -10,6 +10,7 @@ Jacobians, a torque against a frame chain built from dh.link_transform alone. Bo
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -19,18 +20,25 @@ from conftest import random_configurations
 from mgaxos_kinematics import _compiled, so3
 from mgaxos_kinematics.dh import (
     DEFAULT_SENSORS,
+    MAX_SENSOR_FORCE,
+    MAX_SENSOR_OFFSET,
+    MAX_SENSOR_TORQUE,
     SENSOR_FRAMES,
     SENSOR_NAMES,
     LinkLengths,
     SensorPlacement,
+    SensorPlacementError,
     link_transform,
+    sensor_origins,
 )
 from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.sensors import (
     N_SENSORS,
     SensorKinematics,
+    WrenchError,
     joint_torques,
     sensor_kinematics,
+    validate_wrenches,
 )
 
 needs_numba = pytest.mark.skipif(not _compiled.AVAILABLE, reason="numba not installed")
@@ -272,3 +280,151 @@ def test_a_configuration_or_a_batch_give_the_same_sensors(models, rng):
         a, b = sensor_kinematics(model, batch, index=i), sensor_kinematics(model, q=q)
         for f in ("positions", "rotations", "jacobians"):
             np.testing.assert_allclose(getattr(a, f), getattr(b, f), atol=1e-13)
+
+
+# ---------------------------------------------------------------- bad readings
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize(("sensor", "axis"), [(0, 0), (1, 2), (2, 4)])
+def test_non_finite_readings_are_refused_naming_the_field(value, sensor, axis):
+    w = np.zeros((N_SENSORS, 6))
+    w[sensor, axis] = value
+    field = f"{SENSOR_NAMES[sensor]}.{('fx', 'fy', 'fz', 'mx', 'my', 'mz')[axis]}"
+    with pytest.raises(WrenchError, match=rf"{field}\b.*not finite"):
+        validate_wrenches(w)
+    with pytest.raises(WrenchError, match=rf"{field}\b"):
+        validate_wrenches(w.tolist())
+
+
+def test_forearm_fz_nan_is_named():
+    w = np.zeros((N_SENSORS, 6))
+    w[1, 2] = math.nan
+    with pytest.raises(WrenchError, match=r"forearm\.fz"):
+        validate_wrenches(w)
+
+
+@pytest.mark.parametrize("shape", [(3, 5), (2, 6), (4, 6), (18,), (3, 6, 1), (6, 3), ()])
+def test_wrongly_sized_readings_are_refused(shape):
+    with pytest.raises(WrenchError, match="shape"):
+        validate_wrenches(np.zeros(shape))
+
+
+def test_a_short_row_names_its_sensor():
+    w = np.zeros((N_SENSORS, 6)).tolist()
+    w[2] = w[2][:5]
+    with pytest.raises(WrenchError, match="handle"):
+        validate_wrenches(w)
+    with pytest.raises(WrenchError, match="forearm"):
+        validate_wrenches({"upper_arm": [0.0] * 6, "forearm": [0.0] * 7, "handle": [0.0] * 6})
+
+
+@pytest.mark.parametrize("bad", ["x", "1.5", None, True, 1j, [1.0], object()])
+def test_non_numbers_are_refused_naming_the_field(bad):
+    w = np.zeros((N_SENSORS, 6)).tolist()
+    w[1][4] = bad
+    with pytest.raises(WrenchError, match=r"forearm\.my"):
+        validate_wrenches(w)
+
+
+@pytest.mark.parametrize("bad", [None, "wrench", 3.0, np.zeros((3, 6), dtype=bool),
+                                 np.zeros((3, 6), dtype=complex), np.full((3, 6), "1.0")])
+def test_non_number_arrays_are_refused(bad):
+    with pytest.raises(WrenchError):
+        validate_wrenches(bad)
+
+
+def test_absurd_forces_and_torques_are_refused_naming_the_sensor():
+    w = np.zeros((N_SENSORS, 6))
+    w[0, :3] = (MAX_SENSOR_FORCE, 0.0, 0.0)  # at the range: a reading
+    w[2, 3:] = (0.0, 0.0, -MAX_SENSOR_TORQUE)
+    validate_wrenches(w)
+    over = w.copy()
+    over[0, :3] = (300.0, 300.0, 300.0)  # 520 N: each axis in range, the magnitude not
+    with pytest.raises(WrenchError, match=r"upper_arm\.force"):
+        validate_wrenches(over)
+    over = w.copy()
+    over[2, 3:] = (0.0, 40.0, -40.0)
+    with pytest.raises(WrenchError, match=r"handle\.torque"):
+        validate_wrenches(over)
+    with pytest.raises(WrenchError, match=r"upper_arm\.force"):
+        validate_wrenches(w, max_force=100.0)
+    with pytest.raises(WrenchError, match=r"handle\.torque"):
+        validate_wrenches(w, max_torque=10.0)
+
+
+def test_a_mapping_by_sensor_name(rng):
+    w = _random_wrenches(rng)
+    by_name = {n: w[s] for s, n in enumerate(SENSOR_NAMES)}
+    out = validate_wrenches(dict(reversed(by_name.items())))
+    np.testing.assert_array_equal(out, w)
+    with pytest.raises(WrenchError, match="elbow"):
+        validate_wrenches({**by_name, "elbow": [0.0] * 6})
+    with pytest.raises(WrenchError, match="handle"):
+        validate_wrenches({n: by_name[n] for n in ("upper_arm", "forearm")})
+    with pytest.raises(WrenchError, match="unknown"):
+        validate_wrenches({**by_name, 3: [0.0] * 6, "x": [0.0] * 6})
+
+
+def test_a_valid_reading_comes_back_as_a_fresh_float_array(rng):
+    w = _random_wrenches(rng)
+    out = validate_wrenches(w)
+    assert out.dtype == float and out.shape == (N_SENSORS, 6) and out is not w
+    out[0, 0] += 1.0
+    assert out[0, 0] != w[0, 0]
+    ints = validate_wrenches(np.ones((N_SENSORS, 6), dtype=int))
+    assert ints.dtype == float
+    np.testing.assert_array_equal(validate_wrenches([[np.float32(1.0), 2, 3, 4, 5, 6]] * 3),
+                                  [[1.0, 2, 3, 4, 5, 6]] * 3)
+
+
+# ---------------------------------------------------------------- bad placements
+def _with(name: str, placement) -> dict:
+    return {**DEFAULT_SENSORS, name: placement}
+
+
+@pytest.mark.parametrize("along", [-0.01, 1.01, math.nan, math.inf])
+def test_along_outside_the_segment_is_refused_naming_the_field(along):
+    with pytest.raises(SensorPlacementError, match=r"'forearm'\.along"):
+        make_model(sensors=_with("forearm", SensorPlacement(along)))
+
+
+@pytest.mark.parametrize("along", ["0.5", None, True, [0.5]])
+def test_a_non_number_along_is_refused_naming_the_field(along):
+    with pytest.raises(SensorPlacementError, match=r"'upper_arm'\.along"):
+        make_model(sensors=_with("upper_arm", SensorPlacement(along)))
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (0.0, 0.0, 0.0, 0.0),
+                                    (0.0, MAX_SENSOR_OFFSET + 1e-3, 0.0), (math.nan, 0.0, 0.0),
+                                    (0.0, 0.0, -math.inf), 0.1, "abc", "123", None,
+                                    (0.0, "0.1", 0.0), (True, 0.0, 0.0)])
+def test_bad_offsets_are_refused_naming_the_field(offset):
+    with pytest.raises(SensorPlacementError, match=r"'handle'\.offset"):
+        make_model(sensors=_with("handle", SensorPlacement(1.0, offset)))
+
+
+def test_offsets_at_their_bound_are_accepted():
+    model = make_model(sensors=_with("handle", SensorPlacement(
+        1.0, (MAX_SENSOR_OFFSET, -MAX_SENSOR_OFFSET, 0.0))))
+    assert model.sensor_origins[2, 1] == -MAX_SENSOR_OFFSET
+
+
+def test_unknown_and_missing_sensors_are_refused_naming_them():
+    with pytest.raises(SensorPlacementError, match="wrist"):
+        make_model(sensors={**DEFAULT_SENSORS, "wrist": SensorPlacement(0.5)})
+    missing = {n: p for n, p in DEFAULT_SENSORS.items() if n != "forearm"}
+    with pytest.raises(SensorPlacementError, match="forearm"):
+        make_model(sensors=missing)
+    with pytest.raises(SensorPlacementError, match="forearm"):
+        sensor_origins(missing, make_model().dh, 0.05)
+
+
+def test_a_placement_that_is_not_a_placement_is_refused_naming_the_sensor():
+    with pytest.raises(SensorPlacementError, match="'forearm'"):
+        make_model(sensors=_with("forearm", 0.6))
+
+
+def test_the_model_keeps_its_own_copy_of_the_placements():
+    sensors = dict(OFFSET_SENSORS)
+    model = make_model(sensors=sensors)
+    sensors["handle"] = SensorPlacement(0.0)
+    assert model.sensors["handle"] == OFFSET_SENSORS["handle"]

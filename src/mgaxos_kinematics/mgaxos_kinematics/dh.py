@@ -15,6 +15,7 @@ base frame fixed to the user's back: z0 up, -y0 forward, the arm is a right arm 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -229,21 +230,40 @@ class SensorPlacement:
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def validated(self, name: str) -> SensorPlacement:
-        """A copy with floats, or SensorPlacementError naming ``<name>.along`` / ``.offset``."""
-        try:
-            along = float(self.along)
-            offset = tuple(float(v) for v in self.offset)
-        except (TypeError, ValueError) as exc:
-            raise SensorPlacementError(f"sensor '{name}': along and offset must be numbers, "
-                                       f"got {self.along!r}, {self.offset!r}") from exc
+        """A copy with floats, or SensorPlacementError naming ``'<name>'.along`` / ``.offset``.
+
+        Only real numbers count: a string ("0.5"), a boolean or None is a typing error in a
+        configuration, not a placement, and is refused rather than converted.
+        """
+        along = _real(self.along, f"sensor '{name}'.along")
         if not (math.isfinite(along) and 0.0 <= along <= 1.0):
             raise SensorPlacementError(f"sensor '{name}'.along must be in [0, 1], got {along}")
-        if len(offset) != 3 or not all(math.isfinite(v) and abs(v) <= MAX_SENSOR_OFFSET
-                                       for v in offset):
+        what = f"sensor '{name}'.offset"
+        if isinstance(self.offset, (str, bytes)):
+            raise SensorPlacementError(f"{what} must be 3 numbers (x, y, z) [m], "
+                                       f"got {self.offset!r}")
+        try:
+            values = list(self.offset)
+        except TypeError as exc:
+            raise SensorPlacementError(f"{what} must be 3 numbers (x, y, z) [m], "
+                                       f"got {self.offset!r}") from exc
+        if len(values) != 3:
+            raise SensorPlacementError(f"{what} must be 3 numbers (x, y, z) [m], "
+                                       f"got {len(values)}: {self.offset!r}")
+        offset = tuple(_real(v, f"{what}[{i}]") for i, v in enumerate(values))
+        if not all(math.isfinite(v) and abs(v) <= MAX_SENSOR_OFFSET for v in offset):
             raise SensorPlacementError(
-                f"sensor '{name}'.offset must be 3 finite values within +/-"
+                f"{what} must be 3 finite values within +/-"
                 f"{MAX_SENSOR_OFFSET} m, got {self.offset}")
         return SensorPlacement(along, offset)
+
+
+def _real(value, what: str) -> float:
+    """float(value) for a real number (not a bool, a string or None), else the error naming
+    ``what``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise SensorPlacementError(f"{what} must be a number, got {value!r}")
+    return float(value)
 
 
 #: A sensor's origin lies at most this far off its limb segment [m].
@@ -288,12 +308,15 @@ def sensor_origins(
     """
     unknown = set(placements) - set(SENSOR_NAMES)
     if unknown:
-        raise SensorPlacementError(f"unknown sensors {sorted(unknown)} "
+        raise SensorPlacementError(f"unknown sensors {sorted(unknown, key=repr)} "
                                    f"(known: {', '.join(SENSOR_NAMES)})")
     out = np.empty((len(SENSOR_NAMES), 3))
     for i, name in enumerate(SENSOR_NAMES):
         if name not in placements:
             raise SensorPlacementError(f"no placement for sensor '{name}'")
+        if not isinstance(placements[name], SensorPlacement):
+            raise SensorPlacementError(f"sensor '{name}': the placement must be a "
+                                       f"SensorPlacement, got {placements[name]!r}")
         p = placements[name].validated(name)
         a, b = segment_points(name, rows, hand)
         out[i] = a + p.along * (b - a) + np.array(p.offset)

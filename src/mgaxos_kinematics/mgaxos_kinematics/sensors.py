@@ -22,6 +22,8 @@ w_i . v_i)
 from __future__ import annotations
 
 import math
+import numbers
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +45,7 @@ _FRAMES = np.array([SENSOR_FRAMES[n] for n in SENSOR_NAMES])
 #: _MASK[i, j]: joint j (0-based) moves sensor i's link.
 _MASK = np.array([[j < k for j in range(N_JOINTS)] for k in _FRAMES], dtype=float)
 _AXES = ("fx", "fy", "fz", "mx", "my", "mz")
+_LAYOUT = f"{', '.join(SENSOR_NAMES)} x {', '.join(_AXES)}"
 
 
 class WrenchError(ValueError):
@@ -106,6 +109,48 @@ def joint_torques(sk: SensorKinematics, wrenches: np.ndarray) -> np.ndarray:
     return np.einsum("sij,si->j", sk.jacobians, wb)
 
 
+def _wrench_array(wrenches) -> np.ndarray:
+    """A fresh (3, 6) float array of real numbers, or WrenchError naming what is wrong.
+
+    A numeric array (the usual reading) is converted at once. Anything else is read value by
+    value, so that a string ("1.5"), a boolean, None or a complex number is refused naming
+    its field rather than converted (numpy would turn "1.5" into 1.5 and None into NaN).
+    """
+    if isinstance(wrenches, np.ndarray) and wrenches.dtype.kind in "fiu":
+        if wrenches.shape != (N_SENSORS, 6):
+            raise WrenchError(f"wrenches must have shape ({N_SENSORS}, 6) ({_LAYOUT}), "
+                              f"got {wrenches.shape}")
+        return np.array(wrenches, dtype=float)
+    if isinstance(wrenches, np.ndarray) and wrenches.dtype.kind != "O":
+        raise WrenchError(f"wrenches must be real numbers ({_LAYOUT}), got an array of "
+                          f"{wrenches.dtype}")
+    if isinstance(wrenches, (str, bytes)) or not isinstance(wrenches, Iterable):
+        raise WrenchError(f"wrenches must be {N_SENSORS} x 6 numbers ({_LAYOUT}), "
+                          f"got {wrenches!r}")
+    rows = list(wrenches)
+    if len(rows) != N_SENSORS:
+        raise WrenchError(f"wrenches must have shape ({N_SENSORS}, 6) ({_LAYOUT}), "
+                          f"got {len(rows)} rows")
+    out = np.empty((N_SENSORS, 6))
+    for s, row in enumerate(rows):
+        name = SENSOR_NAMES[s]
+        if isinstance(row, (str, bytes)) or not isinstance(row, Iterable):
+            raise WrenchError(f"{name}: a wrench must be 6 values ({', '.join(_AXES)}), "
+                              f"got {row!r}")
+        values = list(row)
+        if len(values) != 6:
+            raise WrenchError(f"{name}: a wrench must be 6 values ({', '.join(_AXES)}), "
+                              f"got {len(values)}")
+        for a, v in enumerate(values):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+                raise WrenchError(f"{name}.{_AXES[a]} is not a number: {v!r}")
+            try:
+                out[s, a] = v
+            except OverflowError as exc:  # an int beyond any float
+                raise WrenchError(f"{name}.{_AXES[a]} is not finite: beyond any float") from exc
+    return out
+
+
 def validate_wrenches(wrenches, max_force: float = MAX_SENSOR_FORCE,
                       max_torque: float = MAX_SENSOR_TORQUE) -> np.ndarray:
     """Check three sensor readings: (3, 6) finite numbers within the sensors' range.
@@ -119,25 +164,21 @@ def validate_wrenches(wrenches, max_force: float = MAX_SENSOR_FORCE,
 
     Raises:
         WrenchError: naming the sensor and the field (``forearm.fz is not finite``), for a
-            wrong size, a non-number, a non-finite value, or a force (torque) whose magnitude
+            wrong size, a non-number (a string, a boolean, None, a complex number: refused,
+            never converted), a non-finite value, or a force (torque) whose magnitude
             exceeds ``max_force`` [N] (``max_torque`` [N m]): an absurd reading, not a person.
+            A mapping with an unknown or a missing sensor name is refused naming it.
     """
-    if isinstance(wrenches, dict):
+    if isinstance(wrenches, Mapping):
         unknown = set(wrenches) - set(SENSOR_NAMES)
         if unknown:
-            raise WrenchError(f"unknown sensors {sorted(unknown)} (known: "
+            raise WrenchError(f"unknown sensors {sorted(unknown, key=repr)} (known: "
                               f"{', '.join(SENSOR_NAMES)})")
         missing = [n for n in SENSOR_NAMES if n not in wrenches]
         if missing:
             raise WrenchError(f"no wrench for sensors {missing}")
         wrenches = [wrenches[n] for n in SENSOR_NAMES]
-    try:
-        w = np.array(wrenches, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise WrenchError(f"wrenches must be {N_SENSORS} x 6 numbers, got {wrenches!r}") from exc
-    if w.shape != (N_SENSORS, 6):
-        raise WrenchError(f"wrenches must have shape ({N_SENSORS}, 6) "
-                          f"({', '.join(SENSOR_NAMES)} x {', '.join(_AXES)}), got {w.shape}")
+    w = _wrench_array(wrenches)
     values = w.ravel().tolist()
     if not all(map(math.isfinite, values)):
         s, a = divmod(int(np.flatnonzero(~np.isfinite(w.ravel()))[0]), 6)
