@@ -1,11 +1,13 @@
 """The generated URDF against the kinematic model: forward kinematics computed from the URDF
-joints (origins and axes chained with numpy) equals the model's frames."""
+joints (origins and axes chained with numpy) equals the model's frames, and the force sensor
+links the poses of sensors.sensor_kinematics."""
 
 from __future__ import annotations
 
 import math
 import subprocess
 import sys
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -13,9 +15,19 @@ import numpy as np
 import pytest
 from conftest import paper_model, random_configurations
 
-from mgaxos_kinematics.dh import JOINT_NAMES, LinkLengthError, LinkLengths
+from mgaxos_kinematics.dh import (
+    DEFAULT_SENSORS,
+    JOINT_NAMES,
+    SENSOR_FRAMES,
+    SENSOR_NAMES,
+    LinkLengthError,
+    LinkLengths,
+    SensorPlacement,
+    SensorPlacementError,
+)
 from mgaxos_kinematics.limits import JointLimits
 from mgaxos_kinematics.model import ExoskeletonModel
+from mgaxos_kinematics.sensors import SENSOR_LINKS, sensor_kinematics
 from mgaxos_kinematics.urdf import BASE_LINK, HANDLE_LINK, build_urdf, link_name, main
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "mgaxos_kinematics"
@@ -91,7 +103,59 @@ def test_structure(paper_urdf):
         assert float(limit.get("upper")) == pytest.approx(lim.upper[i])
         assert float(limit.get("velocity")) == pytest.approx(lim.max_velocity[i])
     names = {link.get("name") for link in root.findall("link")}
-    assert {BASE_LINK, HANDLE_LINK, *(link_name(i) for i in range(1, 9))} == names
+    assert {BASE_LINK, HANDLE_LINK, *(link_name(i) for i in range(1, 9)),
+            *SENSOR_LINKS.values()} == names
+
+
+def test_sensor_links_hang_from_their_dh_links_on_fixed_joints(paper_urdf):
+    assert set(SENSOR_LINKS) == set(SENSOR_NAMES)
+    assert len(set(SENSOR_LINKS.values())) == len(SENSOR_NAMES)
+    root = ET.fromstring(paper_urdf)
+    origins = paper_model().sensor_origins
+    for s, name in enumerate(SENSOR_NAMES):
+        (joint,) = [j for j in root.findall("joint")
+                    if j.find("child").get("link") == SENSOR_LINKS[name]]
+        assert joint.get("type") == "fixed"
+        assert joint.find("parent").get("link") == link_name(SENSOR_FRAMES[name])
+        origin = joint.find("origin")
+        np.testing.assert_allclose(_floats(origin.get("xyz"), ""), origins[s], atol=1e-12)
+        assert not _floats(origin.get("rpy"), "0 0 0").any()
+
+
+OFFSET_SENSORS = {
+    "upper_arm": SensorPlacement(0.2, (0.05, -0.04, 0.03)),
+    "forearm": SensorPlacement(0.9, (0.0, 0.06, -0.02)),
+    "handle": SensorPlacement(0.5, (-0.01, 0.0, 0.04)),
+}
+
+
+@pytest.mark.parametrize("sensors", [None, OFFSET_SENSORS], ids=["default", "offset"])
+@pytest.mark.parametrize("lengths", [LinkLengths(), LinkLengths.mid_range(),
+                                     LinkLengths(0.14, 0.36, 0.24, 0.09)])
+def test_urdf_sensor_links_are_the_models_sensor_frames(lengths, sensors, rng):
+    """The sensor links' poses chained from the URDF equal sensor_kinematics' origins and
+    axes (the frame a reading's wrench is expressed in)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the paper's Lu, Lf are outside their ranges
+        model = ExoskeletonModel(lengths, allow_out_of_range=True, sensors=sensors)
+    urdf = build_urdf(lengths, allow_out_of_range=True, sensors=sensors)
+    for q in random_configurations(model, rng, 10, margin_deg=0.0):
+        sk = sensor_kinematics(model, q=q)
+        frames = urdf_frames(urdf, dict(zip(JOINT_NAMES, q, strict=True)))
+        for s, name in enumerate(SENSOR_NAMES):
+            pose = frames[SENSOR_LINKS[name]]
+            np.testing.assert_allclose(pose[:3, 3], sk.positions[s], atol=1e-10, err_msg=name)
+            np.testing.assert_allclose(pose[:3, :3], sk.rotations[s], atol=1e-10,
+                                       err_msg=name)
+
+
+def test_sensor_placements_are_validated():
+    with pytest.raises(SensorPlacementError, match=r"'forearm'\.along"):
+        build_urdf(LinkLengths.mid_range(),
+                   sensors={**DEFAULT_SENSORS, "forearm": SensorPlacement(1.5)})
+    with pytest.raises(SensorPlacementError, match="handle"):
+        build_urdf(LinkLengths.mid_range(),
+                   sensors={n: DEFAULT_SENSORS[n] for n in ("upper_arm", "forearm")})
 
 
 @pytest.mark.parametrize("lengths", [LinkLengths(), LinkLengths.mid_range(),

@@ -199,6 +199,14 @@ SENSOR_NAMES: tuple[str, ...] = ("upper_arm", "forearm", "handle")
 #: reaches joint 6), the handle sensor link 8 (the handle).
 SENSOR_FRAMES: dict[str, int] = {"upper_arm": 4, "forearm": 6, "handle": 8}
 
+#: Link of each sensor in the generated URDF (urdf.py), fixed to its D-H link at the sensor
+#: origin with the link's axes, and so the frame_id of its readings: one name everywhere.
+SENSOR_LINKS: dict[str, str] = {
+    "upper_arm": "mgaxos_upper_arm_sensor",
+    "forearm": "mgaxos_forearm_sensor",
+    "handle": "mgaxos_handle_sensor",
+}
+
 #: Largest force [N] and torque [N m] a sensor reading may report: beyond them a reading is
 #: absurd (a broken cable, a wrong scale), not a person, and is refused. Six-axis sensors of
 #: this size saturate at a few hundred newtons.

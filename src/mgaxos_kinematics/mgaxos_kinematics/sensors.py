@@ -3,7 +3,8 @@
 The MGA carries six-axis force/torque sensors on the upper arm, the forearm and the handle
 (paper, Section VIII). Their placements are data of :mod:`mgaxos_kinematics.dh`
 (``SENSOR_NAMES``, ``SENSOR_FRAMES``, ``DEFAULT_SENSORS``); the model turns them into sensor
-origins in the link frames (``ExoskeletonModel.sensor_origins``).
+origins in the link frames (``ExoskeletonModel.sensor_origins``). Each sensor is a link of the
+generated URDF, ``SENSOR_LINKS[name]`` (the frame_id of its readings).
 
 Conventions. A *wrench* is (force [N], torque [N m]) as six numbers ``[fx, fy, fz, mx, my,
 mz]``, **in the sensor's own frame** (the axes of its link's D-H frame), about the sensor's
@@ -28,11 +29,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dh import MAX_SENSOR_FORCE, MAX_SENSOR_TORQUE, N_JOINTS, SENSOR_FRAMES, SENSOR_NAMES
+from .dh import (
+    MAX_SENSOR_FORCE,
+    MAX_SENSOR_TORQUE,
+    N_JOINTS,
+    SENSOR_FRAMES,
+    SENSOR_LINKS,
+    SENSOR_NAMES,
+)
 from .model import ExoskeletonModel, KinematicsBatch, as_configuration
 
 __all__ = [
     "N_SENSORS",
+    "SENSOR_LINKS",
     "SensorKinematics",
     "WrenchError",
     "joint_torques",

@@ -11,7 +11,10 @@ revolute joint i has the fixed origin RotX(alpha_{i-1}) TransX(a_{i-1}) TransZ(d
 ``xyz = (a, -sin(alpha) d, cos(alpha) d)``, ``rpy = (alpha, 0, 0)``, and turns about its z
 axis. Link ``mgaxos_link<i>`` is then exactly D-H frame i, ``mgaxos_base`` is frame 0, and a
 fixed joint puts ``mgaxos_handle`` at Lh along x8 (the handle point p_h, orientation R_08).
-Units: metres, radians.
+Each force/torque sensor is a link too (``dh.SENSOR_LINKS``: ``mgaxos_upper_arm_sensor``,
+``mgaxos_forearm_sensor``, ``mgaxos_handle_sensor``), on a fixed joint ``<sensor>_sensor_mount``
+from its D-H link (``dh.SENSOR_FRAMES``) at the sensor origin of the given placements, rpy 0:
+the sensor's axes are its link's, as its readings are. Units: metres, radians.
 
 Command line (prints the URDF on stdout; ``mgaxos-urdf`` is the same)::
 
@@ -30,19 +33,25 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from .dh import (
+    DEFAULT_SENSORS,
     JOINT_NAMES,
     L1,
     L2,
     LENGTH_RANGES,
     LW,
+    SENSOR_FRAMES,
+    SENSOR_LINKS,
+    SENSOR_NAMES,
     LinkLengthError,
     LinkLengths,
+    SensorPlacement,
     dh_table,
+    sensor_origins,
     validate_lengths,
 )
 from .limits import JointLimits
 
-__all__ = ["BASE_LINK", "HANDLE_LINK", "build_urdf", "link_name", "main"]
+__all__ = ["BASE_LINK", "HANDLE_LINK", "SENSOR_LINKS", "build_urdf", "link_name", "main"]
 
 #: Root link: D-H frame 0, the frame of every task command.
 BASE_LINK = "mgaxos_base"
@@ -94,6 +103,7 @@ def build_urdf(
     l1: float = L1,
     l2: float = L2,
     wrist_offset: float = LW,
+    sensors: dict[str, SensorPlacement] | None = None,
 ) -> str:
     """The URDF (XML text) of the exoskeleton for the passive ``lengths`` [m].
 
@@ -102,14 +112,19 @@ def build_urdf(
         allow_out_of_range: accept lengths outside their adjustment ranges.
         limits: joint limits written into the revolute joints (default JointLimits()).
         name: robot name.
+        sensors: force/torque sensor placements by name (default dh.DEFAULT_SENSORS), as
+            given to ExoskeletonModel: each becomes the link SENSOR_LINKS[name].
 
     Raises:
         LinkLengthError: for invalid lengths (as the model would).
+        SensorPlacementError: for a missing, unknown or invalid placement (as the model).
     """
     lengths = LinkLengths() if lengths is None else lengths
     validate_lengths(lengths, allow_out_of_range)
     limits = JointLimits() if limits is None else limits
     rows = dh_table(lengths, l1, l2, wrist_offset)
+    origins = sensor_origins(DEFAULT_SENSORS if sensors is None else sensors, rows,
+                             lengths.hand)
 
     robot = ET.Element("robot", name=name)
     robot.append(ET.Comment(
@@ -118,7 +133,7 @@ def build_urdf(
         f"Lh={lengths.hand} m. Do not edit. "
     ))
     for mat, rgba in (("link", "0.55 0.6 0.7 1"), ("joint", "0.9 0.45 0.1 1"),
-                      ("handle", "0.2 0.7 0.3 1")):
+                      ("handle", "0.2 0.7 0.3 1"), ("sensor", "0.85 0.2 0.2 1")):
         m = ET.SubElement(robot, "material", name=mat)
         ET.SubElement(m, "color", rgba=rgba)
 
@@ -156,6 +171,16 @@ def build_urdf(
     ET.SubElement(fixed, "parent", link=link_name(len(rows)))
     ET.SubElement(fixed, "child", link=HANDLE_LINK)
     ET.SubElement(fixed, "origin", xyz=_fmt((lengths.hand, 0.0, 0.0)), rpy="0 0 0")
+    for sensor, origin in zip(SENSOR_NAMES, origins, strict=True):
+        link = ET.SubElement(robot, "link", name=SENSOR_LINKS[sensor])
+        vis = ET.SubElement(link, "visual")
+        geo = ET.SubElement(vis, "geometry")
+        ET.SubElement(geo, "box", size="0.02 0.02 0.01")
+        ET.SubElement(vis, "material", name="sensor")
+        mount = ET.SubElement(robot, "joint", name=f"{sensor}_sensor_mount", type="fixed")
+        ET.SubElement(mount, "parent", link=link_name(SENSOR_FRAMES[sensor]))
+        ET.SubElement(mount, "child", link=SENSOR_LINKS[sensor])
+        ET.SubElement(mount, "origin", xyz=_fmt(origin), rpy="0 0 0")
 
     ET.indent(robot, space="  ")
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
