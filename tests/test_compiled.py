@@ -15,6 +15,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,8 +24,10 @@ import pytest
 from conftest import random_configurations
 
 from mgaxos_kinematics import _compiled, so3
-from mgaxos_kinematics.dh import HOME_POSE
+from mgaxos_kinematics.dh import DEFAULT_SENSORS, HOME_POSE, LinkLengths, SensorPlacement
 from mgaxos_kinematics.manipulability import factor_with_indices, projected_indices
+from mgaxos_kinematics.model import ExoskeletonModel
+from mgaxos_kinematics.sensors import SensorStage, joint_torques, sensor_kinematics
 from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_kinematics.tpik import TaskTargets, TpikConfig, TpikSolver
 
@@ -201,6 +204,47 @@ def _counting(resolve, counts):
     return counted
 
 
+# ---------------------------------------------------------------- force sensors
+def _sensor_models(lengths, sensors):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return tuple(ExoskeletonModel(lengths, allow_out_of_range=True, sensors=sensors,
+                                      compiled=c) for c in (True, False))
+
+
+def _random_placements(rng):
+    return {n: SensorPlacement(float(rng.uniform(0, 1)),
+                               tuple(float(x) for x in rng.uniform(-0.15, 0.15, 3)))
+            for n in DEFAULT_SENSORS}
+
+
+@needs_numba
+@pytest.mark.parametrize("lengths", [LinkLengths.paper_simulation(), LinkLengths.mid_range()],
+                         ids=["paper", "mid"])
+def test_sensor_kernels_equal_the_numpy_reference(lengths, rng):
+    """sensor_frames, sensor_torques, sensor_port_power and sensor_stage on the very same
+    frames as the numpy code (the model's own kernels are compared in test_model.py)."""
+    for placements in (None, _random_placements(rng), _random_placements(rng)):
+        compiled, reference = _sensor_models(lengths, placements)
+        stage = SensorStage(compiled)
+        for q in random_configurations(compiled, rng, 100, margin_deg=0.0):
+            kin = reference.evaluate(q[None])
+            a, b = sensor_kinematics(compiled, kin), sensor_kinematics(reference, kin)
+            assert a._compiled and not b._compiled
+            for f in ("positions", "rotations", "jacobians"):
+                np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=0, atol=1e-12)
+            w = np.concatenate((rng.normal(size=(3, 3)) * 100, rng.normal(size=(3, 3)) * 10), 1)
+            qd = rng.normal(size=8)
+            tau, power = joint_torques(b, w), b.port_power(w, qd)
+            np.testing.assert_allclose(joint_torques(a, w), tau, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(a.port_power(w, qd), power, rtol=0, atol=1e-12)
+            sk = stage.update(kin, w, qd)
+            for f in ("positions", "rotations", "jacobians"):
+                np.testing.assert_allclose(getattr(sk, f), getattr(b, f), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(stage.torques, tau, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(stage.power, power, rtol=0, atol=1e-12)
+
+
 # ---------------------------------------------------------------- import, fallback, cache
 def _run(code: str, env: dict[str, str]) -> subprocess.CompletedProcess:
     """``code`` in a fresh interpreter that imports the package from this checkout."""
@@ -247,6 +291,33 @@ def test_numpy_only_interpreter_runs_the_step():
     out = _run(STEP, {"MGAXOS_NO_NUMBA": "1"})
     assert out.returncode == 0, out.stderr
     assert "AVAILABLE False False" in out.stdout
+
+
+SENSORS = """
+    import warnings
+    import numpy as np
+    from mgaxos_kinematics import _compiled
+    from mgaxos_kinematics.dh import READY_POSE, LinkLengths
+    from mgaxos_kinematics.model import ExoskeletonModel
+    from mgaxos_kinematics.sensors import SensorStage, joint_torques, sensor_kinematics
+    warnings.simplefilter("ignore")
+    model = ExoskeletonModel(LinkLengths.paper_simulation(), allow_out_of_range=True)
+    kin = model.evaluate(READY_POSE[None])
+    w, qd = np.ones((3, 6)), np.ones(8)
+    sk = sensor_kinematics(model, kin)
+    tau, power = joint_torques(sk, w), sk.port_power(w, qd)
+    stage = SensorStage(model)
+    stage.update(kin, w, qd)
+    assert np.array_equal(stage.torques, tau) and np.array_equal(stage.power, power)
+    assert abs(tau @ qd - power.sum()) < 1e-9 and np.abs(tau).max() > 0.0
+    print("AVAILABLE", _compiled.AVAILABLE, model.compiled, sk._compiled)
+"""
+
+
+def test_numpy_only_interpreter_runs_the_sensors():
+    out = _run(SENSORS, {"MGAXOS_NO_NUMBA": "1"})
+    assert out.returncode == 0, out.stderr
+    assert "AVAILABLE False False False" in out.stdout
 
 
 @needs_numba

@@ -35,6 +35,7 @@ from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.sensors import (
     N_SENSORS,
     SensorKinematics,
+    SensorStage,
     WrenchError,
     joint_torques,
     sensor_kinematics,
@@ -280,6 +281,70 @@ def test_a_configuration_or_a_batch_give_the_same_sensors(models, rng):
         a, b = sensor_kinematics(model, batch, index=i), sensor_kinematics(model, q=q)
         for f in ("positions", "rotations", "jacobians"):
             np.testing.assert_allclose(getattr(a, f), getattr(b, f), atol=1e-13)
+
+
+# ---------------------------------------------------------------- the control loop's stage
+def test_the_stage_fills_its_own_buffers_with_what_the_functions_return(models, rng):
+    for model in models:
+        stage = SensorStage(model)
+        buffers = (stage.kinematics.positions, stage.kinematics.rotations,
+                   stage.kinematics.jacobians, stage.torques, stage.power)
+        for q in random_configurations(model, rng, 5, margin_deg=0.0):
+            kin = model.evaluate(q[None])
+            w, qd = _random_wrenches(rng), rng.normal(size=8)
+            sk = stage.update(kin, w, qd)
+            assert sk is stage.kinematics
+            ref = sensor_kinematics(model, kin)
+            for f in ("positions", "rotations", "jacobians"):
+                np.testing.assert_allclose(getattr(sk, f), getattr(ref, f), atol=1e-14)
+            np.testing.assert_allclose(stage.torques, joint_torques(ref, w), atol=1e-12)
+            np.testing.assert_allclose(stage.power, ref.port_power(w, qd), atol=1e-12)
+            for a, b in zip(buffers, (sk.positions, sk.rotations, sk.jacobians, stage.torques,
+                                      stage.power), strict=True):
+                assert a is b  # no arrays made per step
+        # without a reading only the poses move; without velocities the power stays
+        tau, power = stage.torques.copy(), stage.power.copy()
+        q = random_configurations(model, rng, 1)[0]
+        stage.update(model.evaluate(q[None]))
+        np.testing.assert_array_equal(stage.torques, tau)
+        np.testing.assert_allclose(stage.kinematics.positions, _poses(model, q).positions,
+                                   atol=1e-14)
+        stage.update(model.evaluate(q[None]), np.zeros((N_SENSORS, 6)))
+        assert not stage.torques.any()
+        np.testing.assert_array_equal(stage.power, power)
+
+
+def test_wrongly_shaped_inputs_are_refused_on_both_paths(models):
+    """The kernels index their arrays unchecked: a wrong shape must never reach them (and the
+    numpy path refuses the same inputs with the same errors)."""
+    model = models[0]
+    kin = model.evaluate(np.zeros((1, 8)))
+    sk, stage = sensor_kinematics(model, kin), SensorStage(model)
+    for bad in (np.zeros((2, 6)), np.zeros((3, 5)), np.zeros(18), np.zeros((3, 6, 2))):
+        with pytest.raises(WrenchError, match="shape"):
+            joint_torques(sk, bad)
+        with pytest.raises(WrenchError, match="shape"):
+            stage.update(kin, bad, np.zeros(8))
+    with pytest.raises(WrenchError, match="shape"):
+        sk.port_power(np.zeros((2, 6)), np.zeros(8))
+    for qd in (np.zeros(7), np.zeros((8, 1))):
+        with pytest.raises(ValueError, match="joint_velocities"):
+            sk.port_power(np.zeros((N_SENSORS, 6)), qd)
+        with pytest.raises(ValueError, match="joint_velocities"):
+            stage.update(kin, np.zeros((N_SENSORS, 6)), qd)
+        with pytest.raises(ValueError, match="joint_velocities"):
+            sk.twists(qd)
+
+
+def test_a_callers_sensor_kinematics_takes_the_numpy_path(models, rng):
+    model = models[0]
+    q = random_configurations(model, rng, 1)[0]
+    sk = sensor_kinematics(model, q=q)
+    assert sk._compiled == model.compiled
+    mine = SensorKinematics(sk.positions.copy(), sk.rotations.copy(), sk.jacobians.copy())
+    assert not mine._compiled
+    w = _random_wrenches(rng)
+    np.testing.assert_allclose(joint_torques(mine, w), joint_torques(sk, w), atol=1e-12)
 
 
 # ---------------------------------------------------------------- bad readings

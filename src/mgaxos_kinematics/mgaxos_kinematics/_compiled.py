@@ -6,7 +6,10 @@ these scalar-loop kernels do the same work in a few microseconds: forward kinema
 Jacobians (ExoskeletonModel.evaluate), the Jacobian derivative, the Gram factorization with
 its rank check and every projected manipulability with its gradient (factor_with_indices:
 manipulability.factorize + projected_manipulabilities), and the guarded recursion of eq. (9)
-(resolve_factored: TpikSolver._resolve_factored with StackedTasks.constraints and _guard).
+(resolve_factored: TpikSolver._resolve_factored with StackedTasks.constraints and _guard),
+and the force sensors' poses, Jacobians, joint torque and port powers (sensor_frames,
+sensor_torques, sensor_port_power, sensor_stage: sensors.py, about 2-4 us against 150 us of
+numpy, so that the wearer stage stays a small fraction of a TPIK step).
 Without numba (or with MGAXOS_NO_NUMBA=1) the numpy code runs; it is the reference these
 kernels are tested against (tests/test_model.py, tests/test_compiled.py), and each kernel
 mirrors it operation for operation; see there for the formulas.
@@ -514,3 +517,85 @@ def passes_a_stop(q, dq, lower, upper):
         if dq[j] > max(upper[j] - q[j], 0.0) or dq[j] < min(lower[j] - q[j], 0.0):
             return True
     return False
+
+
+# ---------------------------------------------------------------- force sensors (sensors.py)
+@njit
+def sensor_frames(F, frames, origins, positions, rotations, jacobians):
+    """Fill positions (s, 3), rotations (s, 3, 3) and jacobians (s, 6, 8) of the sensors fixed
+    to D-H frames ``frames`` (s,) at ``origins`` (s, 3) (link frames), from F (9, 4, 4):
+    sensors._sensor_kinematics_numpy, c = o_k + R_0k p, J[:3, j] = z_j x (c - o_j),
+    J[3:, j] = z_j for joints j < k (0-based), 0 otherwise."""
+    for s in range(frames.shape[0]):
+        k = frames[s]
+        p0, p1, p2 = origins[s, 0], origins[s, 1], origins[s, 2]
+        for r in range(3):
+            r0, r1, r2 = F[k, r, 0], F[k, r, 1], F[k, r, 2]
+            rotations[s, r, 0], rotations[s, r, 1], rotations[s, r, 2] = r0, r1, r2
+            positions[s, r] = F[k, r, 3] + (r0 * p0 + r1 * p1 + r2 * p2)
+        c0, c1, c2 = positions[s, 0], positions[s, 1], positions[s, 2]
+        for j in range(8):
+            if j < k:
+                z0, z1, z2 = F[j + 1, 0, 2], F[j + 1, 1, 2], F[j + 1, 2, 2]
+                v0, v1, v2 = _cross(z0, z1, z2, c0 - F[j + 1, 0, 3], c1 - F[j + 1, 1, 3],
+                                    c2 - F[j + 1, 2, 3])
+                jacobians[s, 0, j], jacobians[s, 1, j], jacobians[s, 2, j] = v0, v1, v2
+                jacobians[s, 3, j], jacobians[s, 4, j], jacobians[s, 5, j] = z0, z1, z2
+            else:
+                for r in range(6):
+                    jacobians[s, r, j] = 0.0
+
+
+@njit
+def _base_wrench(rotations, wrenches, s, wb):
+    """wb (6,) = [R_s f_s; R_s m_s]: sensor ``s``'s wrench in the base frame."""
+    for r in range(3):
+        f = 0.0
+        m = 0.0
+        for c in range(3):
+            f += rotations[s, r, c] * wrenches[s, c]
+            m += rotations[s, r, c] * wrenches[s, 3 + c]
+        wb[r], wb[3 + r] = f, m
+
+
+@njit
+def sensor_torques(rotations, jacobians, wrenches, tau):
+    """tau (n,) = sum_s J_s^T [R_s f_s; R_s m_s] for sensor-frame wrenches (s, 6)."""
+    n = jacobians.shape[2]
+    for j in range(n):
+        tau[j] = 0.0
+    wb = np.empty(6)
+    for s in range(jacobians.shape[0]):
+        _base_wrench(rotations, wrenches, s, wb)
+        for j in range(n):
+            a = 0.0
+            for i in range(6):
+                a += jacobians[s, i, j] * wb[i]
+            tau[j] += a
+
+
+@njit
+def sensor_port_power(rotations, jacobians, wrenches, qd, power):
+    """power (s,) = [R_s f_s; R_s m_s] . (J_s qd): the power of each sensor's wrench."""
+    n = jacobians.shape[2]
+    wb = np.empty(6)
+    for s in range(jacobians.shape[0]):
+        _base_wrench(rotations, wrenches, s, wb)
+        p = 0.0
+        for i in range(6):
+            v = 0.0
+            for j in range(n):
+                v += jacobians[s, i, j] * qd[j]
+            p += wb[i] * v
+        power[s] = p
+
+
+@njit
+def sensor_stage(F, frames, origins, wrenches, qd, with_power, positions, rotations, jacobians,
+                 tau, power):
+    """sensor_frames, then sensor_torques and, if ``with_power``, sensor_port_power: the
+    wearer stage of one control step in one call."""
+    sensor_frames(F, frames, origins, positions, rotations, jacobians)
+    sensor_torques(rotations, jacobians, wrenches, tau)
+    if with_power:
+        sensor_port_power(rotations, jacobians, wrenches, qd, power)
