@@ -98,7 +98,7 @@ def test_bad_fixtures_are_refused_naming_the_field(data, message):
 
 
 def test_bad_fixture_files_name_the_file(tmp_path):
-    with pytest.raises(FixtureError, match="missing.yaml"):
+    with pytest.raises(FixtureError, match=r"missing\.yaml"):
         load_fixtures(tmp_path / "missing.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("fixtures: [\n")
