@@ -599,3 +599,166 @@ def sensor_stage(F, frames, origins, wrenches, qd, with_power, positions, rotati
     sensor_torques(rotations, jacobians, wrenches, tau)
     if with_power:
         sensor_port_power(rotations, jacobians, wrenches, qd, power)
+
+
+# ============================================================================ wearer stage
+# The admittance update of wearer.WearerController (its numpy method _admit_numpy is the
+# reference): task state vectors are 14 numbers [xi, p (3), R (9, row-major), phi].
+
+@njit
+def _exp_into(w0, w1, w2, R):
+    """R = exp([w]x) (so3.exp)."""
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    th = math.sqrt(th2)
+    if th < 1e-8:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    R[0, 0] = 1.0 - b * (w1 * w1 + w2 * w2)
+    R[0, 1] = b * w0 * w1 - a * w2
+    R[0, 2] = b * w0 * w2 + a * w1
+    R[1, 0] = b * w0 * w1 + a * w2
+    R[1, 1] = 1.0 - b * (w0 * w0 + w2 * w2)
+    R[1, 2] = b * w1 * w2 - a * w0
+    R[2, 0] = b * w0 * w2 - a * w1
+    R[2, 1] = b * w1 * w2 + a * w0
+    R[2, 2] = 1.0 - b * (w0 * w0 + w1 * w1)
+
+
+@njit
+def _log_error(A, B, out):
+    """out = log(A B^T) (so3.rotation_error) for angles below pi - 1e-4; False beyond."""
+    r = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            r[i, j] = A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
+    vx, vy, vz = r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
+    c = max(-1.0, min(1.0, 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)))
+    s = 0.5 * math.sqrt(vx * vx + vy * vy + vz * vz)
+    th = math.atan2(s, c)
+    if th < 1e-6:
+        k = 0.5 + th * th / 12.0
+    elif math.pi - th > 1e-4:
+        k = th / (2.0 * math.sin(th))
+    else:
+        return False
+    out[0], out[1], out[2] = k * vx, k * vy, k * vz
+    return True
+
+
+@njit
+def _premultiply(E, R):
+    """R = E @ R in place (3x3; numba's @ would need scipy's BLAS)."""
+    t = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            t[i, j] = E[i, 0] * R[0, j] + E[i, 1] * R[1, j] + E[i, 2] * R[2, j]
+    R[:, :] = t
+
+
+@njit
+def _wrap(a):
+    """so3.wrap_angle (math.remainder, which numba lacks: the nearest multiple, ties even)."""
+    a = a - 2.0 * math.pi * round(a / (2.0 * math.pi))
+    return math.pi if a == -math.pi else a
+
+
+@njit
+def _cap_rows(v, lo, hi, cap):
+    n = 0.0
+    for k in range(lo, hi):
+        n += v[k] * v[k]
+    n = math.sqrt(n)
+    if n > cap:
+        for k in range(lo, hi):
+            v[k] *= cap / n
+
+
+@njit
+def admittance_update(Linv, Q, tau, M, D, K, factor, dt, caps, leads, mode, xi_given,
+                      rate_given, xi_lo, xi_hi, sew_on, springs, x, rest, meas, v, force,
+                      target):
+    """One period of the task admittance for the four tasks in TASK_NAMES order, all active
+    (8 stacked rows, factorization (Linv, Q) of full rank).
+
+    Fills ``force`` (8,) (f = L^-T Q^T tau), updates the rates ``v`` (8,) and the state ``x``
+    (14,) in place, writes this period's targets into ``target`` (14,). ``mode``: 0 the
+    scapula by admittance, 1 given (xi_given, rate_given: the rhythm), 2 held at rest.
+    Returns False (nothing usable written) where the numpy method must run instead (a
+    rotation error near pi).
+    """
+    y = np.zeros(8)
+    for k in range(8):
+        s = 0.0
+        for j in range(8):
+            s += Q[j, k] * tau[j]
+        y[k] = s
+    for k in range(8):
+        s = 0.0
+        for j in range(k, 8):
+            s += Linv[j, k] * y[j]
+        force[k] = s
+    e = np.zeros(8)
+    R = x[4:13].reshape((3, 3))
+    Rm = meas[4:13].reshape((3, 3))
+    if springs:
+        e[0] = x[0] - rest[0]
+        for k in range(3):
+            e[1 + k] = x[1 + k] - rest[1 + k]
+        er = np.empty(3)
+        if not _log_error(R, rest[4:13].reshape((3, 3)), er):
+            return False
+        e[4], e[5], e[6] = er[0], er[1], er[2]
+        if sew_on and math.isfinite(rest[13]):
+            e[7] = _wrap(x[13] - rest[13])
+    for k in range(8):
+        f = force[k] if (k > 0 or mode == 0) else 0.0
+        v[k] = (M[k] * v[k] + dt * (f - K[k] * e[k])) / (M[k] + dt * factor * D[k])
+    if not sew_on:
+        v[7] = 0.0
+    _cap_rows(v, 0, 1, caps[0])
+    _cap_rows(v, 1, 4, caps[1])
+    _cap_rows(v, 4, 7, caps[2])
+    _cap_rows(v, 7, 8, caps[3])
+    if mode == 1:
+        x[0], v[0] = xi_given, rate_given
+    elif mode == 2:
+        x[0], v[0] = rest[0], 0.0
+    x[0] = min(max(x[0], xi_lo), xi_hi)
+    # leads
+    d = x[0] - meas[0]
+    if abs(d) > leads[0]:
+        x[0] = meas[0] + math.copysign(leads[0], d)
+    n = 0.0
+    for k in range(1, 4):
+        n += (x[k] - meas[k]) ** 2
+    n = math.sqrt(n)
+    if n > leads[1]:
+        for k in range(1, 4):
+            x[k] = meas[k] + (x[k] - meas[k]) * (leads[1] / n)
+    er = np.empty(3)
+    if not _log_error(R, Rm, er):
+        return False
+    n = math.sqrt(er[0] * er[0] + er[1] * er[1] + er[2] * er[2])
+    if n > leads[2]:
+        E = np.empty((3, 3))
+        _exp_into(er[0] * leads[2] / n, er[1] * leads[2] / n, er[2] * leads[2] / n, E)
+        R[:, :] = Rm
+        _premultiply(E, R)
+    if sew_on and math.isfinite(x[13]):
+        d = _wrap(x[13] - meas[13])
+        if abs(d) > leads[3]:
+            x[13] = _wrap(meas[13] + math.copysign(leads[3], d))
+    for k in range(14):
+        target[k] = x[k]
+    # the next period's state
+    for k in range(1, 4):
+        x[k] += v[k] * dt
+    E = np.empty((3, 3))
+    _exp_into(v[4] * dt, v[5] * dt, v[6] * dt, E)
+    _premultiply(E, R)
+    if sew_on:
+        x[13] = _wrap(x[13] + v[7] * dt)
+    if mode == 0:
+        x[0] += v[0] * dt
+    return True

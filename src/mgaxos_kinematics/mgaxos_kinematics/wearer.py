@@ -33,11 +33,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import so3
+from . import _compiled, so3
 from .admittance import AdmittanceConfig, PassivityObserver, task_forces
 from .fixtures import Fixtures
+from .manipulability import factorize
 from .model import TASK_ROWS, ExoskeletonModel, KinematicsBatch, as_configuration
-from .sensors import N_SENSORS, joint_torques, sensor_kinematics, validate_wrenches
+from .sensors import N_SENSORS, SensorStage, validate_wrenches
 from .tasks import TASK_NAMES, TaskTargets
 from .tpik import TpikResult, TpikSolver, _stacking
 
@@ -49,6 +50,7 @@ ScapulaRule = Callable[[np.ndarray, np.ndarray], tuple[float, float]]
 
 _NT = len(TASK_NAMES)
 _TASK_INDEX = {name: i for i, name in enumerate(TASK_NAMES)}
+_ALL_BLOCKS = list(TASK_ROWS.values())
 
 
 @dataclass
@@ -91,12 +93,17 @@ class WearerController:
     """Admittance through the task hierarchy (see the module docstring).
 
     Args:
-        model: the arm's kinematic model (its sensors placements included).
+        model: the arm's kinematic model (its sensor placements included).
         solver: the TPIK solver to track the targets (default TpikSolver(model)).
         config: admittance settings of the four tasks.
         fixtures: virtual fixtures at the handle.
         scapula_rule: the scapula's target from the arm's pose, for scapula_mode "rhythm".
         wrench_limits: (max force [N], max torque [N m]) of a valid reading.
+
+    The admittance state is one vector of 14 numbers, [xi, p_h (3), R_h (9, row-major),
+    phi] [rad, m], its rest pose another. On a compiled model, with the default priority, no
+    fixture and all four tasks active, one kernel does the update (_compiled.
+    admittance_update); otherwise, and as its reference, the numpy method below.
     """
 
     def __init__(self, model: ExoskeletonModel, solver: TpikSolver | None = None,
@@ -105,42 +112,47 @@ class WearerController:
                  wrench_limits: tuple[float, float] | None = None) -> None:
         self.model = model
         self.solver = solver if solver is not None else TpikSolver(model)
-        self.config = config if config is not None else AdmittanceConfig()
-        if self.config.scapula_mode == "rhythm" and scapula_rule is None:
+        self.config = c = config if config is not None else AdmittanceConfig()
+        if c.scapula_mode == "rhythm" and scapula_rule is None:
             raise ValueError("scapula_mode 'rhythm' needs a scapula_rule")
         self.fixtures = fixtures if fixtures is not None else Fixtures()
         self.scapula_rule = scapula_rule
-        self.wrench_limits = wrench_limits
-        self._set_rows()
-        c = self.config
+        self._limits = {} if wrench_limits is None else dict(
+            max_force=float(wrench_limits[0]), max_torque=float(wrench_limits[1]))
+        self._sensors = SensorStage(model)
         self.observer = PassivityObserver(N_SENSORS, c.energy_capacity,
                                           c.passivity_max_factor, c.passivity_rise,
                                           c.passivity_recovery, c.passivity_margin)
-        self.reset()
-
-    def _set_rows(self) -> None:
-        c = self.config.tasks
-        self._M = np.empty(8)
-        self._D = np.empty(8)
-        self._K = np.empty(8)
+        self._M, self._D, self._K = np.empty(8), np.empty(8), np.empty(8)
         for name, rows in TASK_ROWS.items():
-            self._M[rows], self._D[rows], self._K[rows] = (
-                c[name].mass, c[name].damping, c[name].stiffness)
+            t = c.tasks[name]
+            self._M[rows], self._D[rows], self._K[rows] = t.mass, t.damping, t.stiffness
         self._springs = bool(self._K.any())
+        self._caps = np.array([c.tasks[n].max_speed for n in TASK_NAMES])
+        self._leads = np.array([c.tasks[n].max_lead for n in TASK_NAMES])
+        self._mode = {"admittance": 0, "rhythm": 1, "hold": 2}[c.scapula_mode]
+        lim = model.limits
+        self._xi_range = (float(lim.safe_lower[0]), float(lim.safe_upper[0]))
+        self._x = np.zeros(14)
+        self._rest = np.zeros(14)
+        self._meas = np.zeros(14)
+        self._target = np.zeros(14)
+        self._force = np.zeros(8)
+        self.reset()
 
     def reset(self) -> None:
         """Forget the admittance state: at the next step the targets and the rest pose are
         the measured pose, the rates zero (after a refusal, a stop, a new wearer)."""
         self._v = np.zeros(8)
         self._anchored = False
-        self._xi = 0.0
-        self._p = np.zeros(3)
-        self._R = np.eye(3)
-        self._phi = math.nan
-        self._rest = (0.0, np.zeros(3), np.eye(3), math.nan)
 
     def reset_energy(self) -> None:
         self.observer.reset()
+
+    @property
+    def _fast(self) -> bool:
+        return (self.model.compiled and not self.fixtures
+                and self.solver.config.priority == TASK_NAMES)
 
     # -- the period ----------------------------------------------------------------------
     def step(self, q, qd, wrenches, dt: float | None = None) -> WearerResult:
@@ -154,166 +166,173 @@ class WearerController:
         try:
             q = as_configuration(q)
             qd = as_configuration(qd, "joint velocities")
-            limits = {} if self.wrench_limits is None else dict(
-                max_force=self.wrench_limits[0], max_torque=self.wrench_limits[1])
-            w = validate_wrenches(wrenches, **limits)
+            w = validate_wrenches(wrenches, **self._limits)
             dt = float(dt)
             if not (math.isfinite(dt) and dt > 0.0):
                 raise ValueError(f"dt must be finite and > 0 s, got {dt}")
         except (ValueError, TypeError) as exc:
             return self._refuse(str(exc), t0)
         kin = self.model.evaluate(q[None])
-        sk = sensor_kinematics(self.model, kin)
-        tau = joint_torques(sk, w)
-        power = sk.port_power(w, qd)
+        sensors = self._sensors
+        sensors.update(kin, w, qd)
+        tau, power = sensors.torques.copy(), sensors.power.copy()
         targets, force, blocked, names = self._admit(q, qd, kin, tau, dt)
         stage = time.perf_counter() - t0
         res = self.solver.step(q, targets, dt, kin=kin)
         t1 = time.perf_counter()
         if not res.ok:
             self.reset()
-            out = self._result(res, None, tau, force, np.zeros(_NT, dtype=bool), blocked,
-                               power, dt, False, res.error)
-            out.stage_time = stage + time.perf_counter() - t1
-            return out
-        held = self._anti_windup(q, kin, res, names, blocked, dt)
-        out = self._result(res, targets, tau, force, held, blocked, power, dt, True, None)
-        out.stage_time = stage + time.perf_counter() - t1
-        return out
+            targets, held = None, np.zeros(_NT, dtype=bool)
+        else:
+            held = self._anti_windup(q, kin, res, names, blocked, dt)
+        factor = self.observer.update(power, dt, self.config.passivity)
+        return WearerResult(res, targets, tau, force, self._v.copy(), held, blocked, power,
+                            self.observer.total_energy.copy(), factor, res.ok, res.error,
+                            stage + time.perf_counter() - t1)
 
     def _refuse(self, reason: str, t0: float) -> WearerResult:
         res = TpikResult.refusal(reason)
         self.solver.note_command(res.joint_velocities)
         self.reset()
-        nan8 = np.full(8, np.nan)
-        return WearerResult(res, None, np.zeros(8), nan8, np.zeros(8),
+        return WearerResult(res, None, np.zeros(8), np.full(8, np.nan), np.zeros(8),
                             np.zeros(_NT, dtype=bool), False, np.zeros(N_SENSORS),
                             self.observer.total_energy.copy(), self.observer.factor, False,
                             reason, time.perf_counter() - t0)
 
-    def _result(self, res, targets, tau, force, held, blocked, power, dt, ok, error):
-        factor = self.observer.update(power, dt, self.config.passivity)
-        return WearerResult(res, targets, tau, force, self._v.copy(), held, blocked, power,
-                            self.observer.total_energy.copy(), factor, ok, error)
-
     # -- the admittance ------------------------------------------------------------------
-    def _measured(self, q, kin: KinematicsBatch):
-        return float(q[0]), kin.handle_position[0], kin.handle_rotation[0], \
-            float(kin.sew_angle[0])
+    def _measure(self, q, kin: KinematicsBatch) -> np.ndarray:
+        """The measured task values as a state vector (phi NaN where undefined)."""
+        m = self._meas
+        m[0] = q[0]
+        m[1:4] = kin.handle_position[0]
+        m[4:13] = kin.handle_rotation[0].reshape(9)
+        m[13] = kin.sew_angle[0]
+        return m
 
     def _admit(self, q, qd, kin: KinematicsBatch, tau: np.ndarray, dt: float):
-        """The admittance's targets for this period: (targets, task forces (8,), wall
-        blocked, names of the active tasks in priority order)."""
-        cfg = self.config
-        xi, p, R, phi = self._measured(q, kin)
+        """This period's targets: (targets, task forces (8,), wall blocked, names of the
+        active tasks in priority order)."""
+        meas = self._measure(q, kin)
+        x = self._x
         if not self._anchored:
-            self._xi, self._p, self._R, self._phi = xi, p.copy(), R.copy(), phi
-            self._rest = (xi, p.copy(), R.copy(), phi)
+            x[:] = meas
+            self._rest[:] = meas
             self._v[:] = 0.0
             self._anchored = True
-        sew_on = math.isfinite(phi)
-        if sew_on and not math.isfinite(self._phi):
-            self._phi = phi  # the SEW angle is defined again: start from where it is
-            self._v[7] = 0.0
+        sew_on = math.isfinite(meas[13])
+        if sew_on and not math.isfinite(x[13]):
+            x[13], self._v[7] = meas[13], 0.0  # phi is defined again: start from where it is
         elif not sew_on:
-            self._phi = math.nan
-            self._v[7] = 0.0
+            x[13], self._v[7] = math.nan, 0.0
         names = tuple(n for n in self.solver.config.priority if n != "sew" or sew_on)
+        xi_given = rate_given = 0.0
+        if self._mode == 1:
+            xi_given, rate_given = self.scapula_rule(q, qd)
+        if sew_on and self._fast:
+            fac = factorize(kin.jacobian[0], _ALL_BLOCKS, self.solver.config.
+                            singular_value_cutoff, True)
+            if fac.full_rank and _compiled.admittance_update(
+                    fac.Linv, fac.Q, tau, self._M, self._D, self._K, self.observer.factor,
+                    dt, self._caps, self._leads, self._mode, xi_given, rate_given,
+                    *self._xi_range, True, self._springs, x, self._rest, meas, self._v,
+                    self._force, self._target):
+                return self._targets(True), self._force.copy(), False, names
+        return self._admit_numpy(q, qd, kin, tau, dt, meas, sew_on, names, xi_given,
+                                 rate_given)
+
+    def _targets(self, sew_on: bool) -> TaskTargets:
+        t, v = self._target, self._v
+        return TaskTargets(
+            scapula=float(t[0]), handle_position=t[1:4].copy(),
+            handle_rotation=t[4:13].reshape(3, 3).copy(),
+            sew_angle=float(t[13]) if sew_on else None, scapula_rate=float(v[0]),
+            handle_linear_velocity=v[1:4].copy(), handle_angular_velocity=v[4:7].copy(),
+            sew_rate=float(v[7]) if sew_on else 0.0)
+
+    def _admit_numpy(self, q, qd, kin, tau, dt, meas, sew_on, names, xi_given, rate_given):
+        """The admittance update in numpy (the reference of _compiled.admittance_update)."""
         blocks, rows, every_row = _stacking(names)
         J = kin.jacobian[0]
-        f_stack = task_forces(J if every_row else J[rows], blocks, tau,
-                              self.solver.config.singular_value_cutoff, self.model.compiled)
         force = np.full(8, np.nan)
-        force[rows] = f_stack
+        force[rows] = task_forces(J if every_row else J[rows], blocks, tau,
+                                  self.solver.config.singular_value_cutoff,
+                                  self.model.compiled)
         f = np.nan_to_num(force)  # inactive tasks: no force
-        if cfg.scapula_mode != "admittance":
+        if self._mode != 0:
             f[0] = 0.0
+        x, p = self._x, meas[1:4]
         if self.fixtures.paths:
             # damped with the handle task's rate (what the arm is commanded to do)
             f[1:4] += self.fixtures.guidance_force(p, self._v[1:4])
         # the admittance, implicit in the damping (stable for any dt)
-        c = self.observer.factor
         rhs = self._M * self._v + dt * f
         if self._springs:
-            rhs -= dt * self._K * self._spring_error()
-        v = rhs / (self._M + dt * c * self._D)
+            rhs -= dt * self._K * self._spring_error(sew_on)
+        v = rhs / (self._M + dt * self.observer.factor * self._D)
         if not sew_on:
             v[7] = 0.0
-        self._cap(v, p)
-        if cfg.scapula_mode == "rhythm":
-            self._xi, v[0] = self.scapula_rule(q, qd)
-        elif cfg.scapula_mode == "hold":
-            self._xi, v[0] = self._rest[0], 0.0
-        lim = self.model.limits
-        self._xi = min(max(self._xi, float(lim.safe_lower[0])), float(lim.safe_upper[0]))
+        caps = self._caps.copy()
+        if self.fixtures.zones:
+            caps[1] = min(caps[1], self.fixtures.speed_cap(p))
+        for k, rows_k in enumerate(TASK_ROWS.values()):
+            n = math.sqrt(float(v[rows_k] @ v[rows_k]))
+            if n > caps[k]:
+                v[rows_k] *= caps[k] / n
+        if self._mode == 1:
+            x[0], v[0] = xi_given, rate_given
+        elif self._mode == 2:
+            x[0], v[0] = self._rest[0], 0.0
+        x[0] = min(max(x[0], self._xi_range[0]), self._xi_range[1])
         blocked = False
         if self.fixtures.walls:
             # a first-order servo still travels qd tau after a zero command (servo_model.py)
             tau_s = self.solver.config.servo_time_constant
             coast = J[1:4] @ qd * tau_s if tau_s > 0.0 else None
-            self._p, v[1:4], blocked = self.fixtures.constrain(p, self._p, v[1:4], coast)
-        self._clamp_leads(xi, p, R, phi)
+            x[1:4], v[1:4], blocked = self.fixtures.constrain(p, x[1:4].copy(), v[1:4], coast)
+        self._clamp_leads(meas)
         self._v = v
         # this period's targets are where the virtual dynamics is now, with its new rate: a
         # target already advanced by v dt would lead by a period, and the solver's error term
         # would drive the task (1 + K dt) times too fast (as teleop/logic.py explains)
-        targets = TaskTargets(
-            scapula=self._xi, handle_position=self._p.copy(), handle_rotation=self._R.copy(),
-            sew_angle=self._phi if sew_on else None, scapula_rate=float(v[0]),
-            handle_linear_velocity=v[1:4].copy(), handle_angular_velocity=v[4:7].copy(),
-            sew_rate=float(v[7]) if sew_on else 0.0)
+        self._target[:] = x
         # ... and the next period's, unless anti-windup re-anchors them
-        self._p = self._p + v[1:4] * dt
-        self._R = so3.exp(v[4:7] * dt) @ self._R
+        x[1:4] += v[1:4] * dt
+        x[4:13] = (so3.exp(v[4:7] * dt) @ x[4:13].reshape(3, 3)).reshape(9)
         if sew_on:
-            self._phi = so3.wrap_angle(self._phi + v[7] * dt)
-        if cfg.scapula_mode == "admittance":
-            self._xi += float(v[0]) * dt
-        return targets, force, blocked, names
+            x[13] = so3.wrap_angle(x[13] + v[7] * dt)
+        if self._mode == 0:
+            x[0] += v[0] * dt
+        return self._targets(sew_on), force, blocked, names
 
-    def _spring_error(self) -> np.ndarray:
-        xi0, p0, R0, phi0 = self._rest
+    def _spring_error(self, sew_on: bool) -> np.ndarray:
+        x, r = self._x, self._rest
         e = np.zeros(8)
-        e[0] = self._xi - xi0
-        e[1:4] = self._p - p0
-        e[4:7] = so3.rotation_error(self._R, R0)
-        if math.isfinite(self._phi) and math.isfinite(phi0):
-            e[7] = so3.wrap_angle(self._phi - phi0)
+        e[0] = x[0] - r[0]
+        e[1:4] = x[1:4] - r[1:4]
+        e[4:7] = so3.rotation_error(x[4:13].reshape(3, 3), r[4:13].reshape(3, 3))
+        if sew_on and math.isfinite(r[13]):
+            e[7] = so3.wrap_angle(x[13] - r[13])
         return e
 
-    def _cap(self, v: np.ndarray, p: np.ndarray) -> None:
-        """Each task's rate within its speed cap (the handle's also within a slow zone)."""
-        tasks = self.config.tasks
-        for name, rows in TASK_ROWS.items():
-            cap = tasks[name].max_speed
-            if name == "position" and self.fixtures.zones:
-                cap = min(cap, self.fixtures.speed_cap(p))
-            n = math.sqrt(float(v[rows] @ v[rows]))
-            if n > cap:
-                v[rows] *= cap / n
-
-    def _clamp_leads(self, xi, p, R, phi) -> None:
+    def _clamp_leads(self, meas: np.ndarray) -> None:
         """No target leads its measured value by more than the task's max_lead."""
-        tasks = self.config.tasks
-        d = self._xi - xi
-        lead = tasks["scapula"].max_lead
-        if abs(d) > lead:
-            self._xi = xi + math.copysign(lead, d)
-        d3 = self._p - p
+        x, lead = self._x, self._leads
+        d = x[0] - meas[0]
+        if abs(d) > lead[0]:
+            x[0] = meas[0] + math.copysign(lead[0], d)
+        d3 = x[1:4] - meas[1:4]
         n = math.sqrt(float(d3 @ d3))
-        lead = tasks["position"].max_lead
-        if n > lead:
-            self._p = p + d3 * (lead / n)
-        e = so3.rotation_error(self._R, R)
+        if n > lead[1]:
+            x[1:4] = meas[1:4] + d3 * (lead[1] / n)
+        R, Rm = x[4:13].reshape(3, 3), meas[4:13].reshape(3, 3)
+        e = so3.rotation_error(R, Rm)
         n = math.sqrt(float(e @ e))
-        lead = tasks["rotation"].max_lead
-        if n > lead:
-            self._R = so3.exp(e * (lead / n)) @ R
-        if math.isfinite(self._phi) and math.isfinite(phi):
-            d = so3.wrap_angle(self._phi - phi)
-            lead = tasks["sew"].max_lead
-            if abs(d) > lead:
-                self._phi = so3.wrap_angle(phi + math.copysign(lead, d))
+        if n > lead[2]:
+            x[4:13] = (so3.exp(e * (lead[2] / n)) @ Rm).reshape(9)
+        if math.isfinite(x[13]) and math.isfinite(meas[13]):
+            d = so3.wrap_angle(x[13] - meas[13])
+            if abs(d) > lead[3]:
+                x[13] = so3.wrap_angle(meas[13] + math.copysign(lead[3], d))
 
     def _anti_windup(self, q, kin: KinematicsBatch, res: TpikResult, names, blocked: bool,
                      dt: float) -> np.ndarray:
@@ -328,7 +347,7 @@ class WearerController:
         if not held.any():
             return held
         achieved = kin.jacobian[0] @ res.joint_velocities  # (8,) executed task rates
-        xi, p, R, phi = self._measured(q, kin)
+        x, meas = self._x, self._measure(q, kin)
         for name in names:
             i = _TASK_INDEX[name]
             if not held[i]:
@@ -336,12 +355,12 @@ class WearerController:
             rows = TASK_ROWS[name]
             self._v[rows] = achieved[rows]
             if name == "scapula":
-                if self.config.scapula_mode == "admittance":
-                    self._xi = xi + achieved[0] * dt
+                if self._mode == 0:
+                    x[0] = meas[0] + achieved[0] * dt
             elif name == "position":
-                self._p = p + achieved[1:4] * dt
+                x[1:4] = meas[1:4] + achieved[1:4] * dt
             elif name == "rotation":
-                self._R = so3.exp(achieved[4:7] * dt) @ R
-            elif math.isfinite(phi):
-                self._phi = so3.wrap_angle(phi + achieved[7] * dt)
+                x[4:13] = (so3.exp(achieved[4:7] * dt) @ meas[4:13].reshape(3, 3)).reshape(9)
+            elif math.isfinite(meas[13]):
+                x[13] = so3.wrap_angle(meas[13] + achieved[7] * dt)
         return held
