@@ -446,10 +446,22 @@ def test_targets_out_of_reach_or_range_are_refused_at_planning(model):
     ({"dt": 0.0}, "dt must be > 0"),
     ({"max_velocity": -3.0}, "max_velocity must be > 0"),
     ({"gain": float("inf")}, "gain must be finite"),
+    ({"gain": 200.0}, r"gain x dt must be <= 1"),
+    ({"intention": {"case": "juggling"}}, "case must be one of"),
 ])
 def test_bad_wearer_parameters_are_refused_naming_the_field(model, kwargs, match):
-    with pytest.raises(WearerError, match=match):
+    with pytest.raises((WearerError, IntentionError), match=match):
         wearer(model, **kwargs)
+
+
+def test_a_named_case_in_a_mapping_is_built_on_the_wearers_own_arm(model):
+    error = (0.0, -0.01, -0.01, 0.0)  # a shorter arm than the exoskeleton's
+    w = wearer(model, {"case": "boundary_reach", "hold": 0.5}, length_error=error)
+    for k in range(round(w.intention.duration / 0.01)):
+        w.advance(0.01 * k)
+    assert math.degrees(w.human_q[4]) == pytest.approx(8.0, abs=0.5)
+    with pytest.raises(IntentionError, match="beyond the arm's reach"):
+        wearer(model, boundary_reach(model, Q0, elbow_deg=3.0), length_error=error)
 
 
 def test_bad_coupling_and_effect_fields_and_states_are_refused(model):

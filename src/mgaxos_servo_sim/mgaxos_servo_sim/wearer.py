@@ -80,6 +80,7 @@ from mgaxos_kinematics.model import ExoskeletonModel, KinematicsBatch, as_config
 from mgaxos_kinematics.sensors import SensorKinematics, sensor_kinematics
 from mgaxos_kinematics.tpik import TpikConfig, TpikResult, TpikSolver
 
+from .wearer_cases import intention_from_dict
 from .wearer_intention import Intention, IntentionError, MotorPlan
 
 __all__ = [
@@ -368,7 +369,9 @@ class SimulatedWearer:
 
     Args:
         exo_model: the exoskeleton's model (its lengths, limits and sensor placements).
-        intention: an :class:`Intention` or its dictionary form (Intention.from_dict).
+        intention: an :class:`Intention`, or its dictionary form: explicit segments
+            (Intention.from_dict) or a named case (wearer_cases.intention_from_dict), built
+            on the wearer's arm (so that a boundary reach is placed by the wearer's reach).
         start_q: (8,) joint angles [rad] of the exoskeleton at t = 0; the wearer starts there.
         length_error: fitting error of the passive lengths [m] (see human_arm_model).
         couplings: a CuffCoupling for all three sensors, or a mapping sensor name ->
@@ -377,7 +380,7 @@ class SimulatedWearer:
         dt: simulation step [s], in (0, 1]: the default step of advance() and the sensors'
             sample period (the lag).
         max_velocity: the human joints' velocity limit [rad/s].
-        gain: the human arm's task tracking gain [1/s].
+        gain: the human arm's task tracking gain [1/s], with gain x dt <= 1.
 
     Raises:
         WearerError or IntentionError (both ValueError) naming the field.
@@ -389,18 +392,21 @@ class SimulatedWearer:
         self.exo_model = exo_model
         self.human_model = human_arm_model(exo_model, length_error, max_velocity)
         self.length_error = _length_error(length_error)
-        if isinstance(intention, Mapping):
-            intention = Intention.from_dict(intention)
-        if not isinstance(intention, Intention):
-            raise IntentionError(f"intention must be an Intention or a mapping, got "
-                                 f"{type(intention).__name__}")
-        self.intention = intention
         self.dt = _step(dt, "dt")
         gain = _nonnegative(gain, "gain")
+        if gain * self.dt > 1.0:
+            raise WearerError(f"gain x dt must be <= 1 (a discrete loop that does not "
+                              f"overshoot), got {gain} 1/s x {self.dt} s")
         try:
             self._start = as_configuration(start_q, "start_q")
         except ValueError as exc:
             raise WearerError(str(exc)) from None
+        if isinstance(intention, Mapping):  # a case is built on the wearer's own arm
+            intention = intention_from_dict(intention, self.human_model, self._start)
+        if not isinstance(intention, Intention):
+            raise IntentionError(f"intention must be an Intention or a mapping, got "
+                                 f"{type(intention).__name__}")
+        self.intention = intention
         self.plan: MotorPlan = intention.plan(self.human_model, self._start)
         self.couplings = _couplings(couplings)
         self.effects = SensorEffects() if effects is None else _from_mapping(
