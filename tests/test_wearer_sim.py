@@ -10,9 +10,10 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import paper_model
 
 from mgaxos_kinematics import so3
-from mgaxos_kinematics.dh import READY_POSE, SENSOR_NAMES
+from mgaxos_kinematics.dh import READY_POSE, SENSOR_NAMES, SensorPlacement
 from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.sensors import sensor_kinematics, validate_wrenches
 from mgaxos_kinematics.tpik import TpikSolver
@@ -193,7 +194,14 @@ def test_wall_push_target_is_depth_past_the_plane(model):
 
 
 # ------------------------------------------------------------------------ coupling
-def test_cuff_twists_equal_the_sensor_jacobians(model):
+OFFSET_SENSORS = {"upper_arm": SensorPlacement(0.3, (0.03, -0.02, 0.01)),
+                  "forearm": SensorPlacement(0.8, (-0.02, 0.04, 0.0)),
+                  "handle": SensorPlacement(0.5, (0.0, 0.01, -0.03))}
+
+
+@pytest.mark.parametrize("sensors", [None, OFFSET_SENSORS])
+def test_cuff_twists_equal_the_sensor_jacobians(sensors):
+    model = paper_model(sensors=sensors)
     rng = np.random.default_rng(3)
     for _ in range(5):
         q = Q0 + rng.uniform(-0.3, 0.3, 8)

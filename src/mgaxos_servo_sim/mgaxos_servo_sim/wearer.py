@@ -326,28 +326,40 @@ def human_arm_model(exo_model: ExoskeletonModel, length_error=None,
 
 
 _LINKS = np.array([SENSOR_FRAMES[n] for n in SENSOR_NAMES])  # D-H frame of each sensor
+#: _MOVES[i, j]: joint j (0-based) moves sensor i's link.
+_MOVES = (np.arange(N_JOINTS)[None, :] < _LINKS[:, None]).astype(float)
+#: A point fixed to each link k whose velocity the model's point Jacobians give
+#: (KinematicsBatch.point_jacobians: 0 handle H, 1 shoulder S, 2 elbow E, 3 wrist W), from the
+#: D-H table's structure: S = o_2 = o_3 rides links 1-3 (T_12's origin does not depend on
+#: theta_2, and a_2 = d_3 = 0), E = o_5 links 4-5 (likewise), W = o_6 = o_7 links 6-7, H link 8.
+_ANCHOR_POINT = {1: 1, 2: 1, 3: 1, 4: 2, 5: 2, 6: 3, 7: 3, 8: 0}
+_ANCHORS = np.array([_ANCHOR_POINT[k] for k in _LINKS])
+#: Row of each anchor in the (9, 4, 4) frames (its origin), or -1 for H.
+_ANCHOR_FRAME = {0: -1, 1: 2, 2: 5, 3: 6}
 _C1, _C2 = [1, 2, 0], [2, 0, 1]
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a x b of (n, 3) arrays (np.cross costs several times more at this size)."""
-    return a[:, _C1] * b[:, _C2] - a[:, _C2] * b[:, _C1]
 
 
 def cuff_states(model: ExoskeletonModel, kin: KinematicsBatch, qd: np.ndarray):
     """The three sensors of ``model`` at the configuration of ``kin`` moving at joint rates
     ``qd`` [rad/s]: origins (3, 3) [m], axes (3, 3, 3) and twists (3, 6) [m/s; rad/s], base
-    frame, SENSOR_NAMES order; the twists equal sensor_kinematics(model, kin).twists(qd)
-    without forming the Jacobians: w_k = sum_{j<=k} qd_j z_j and
-    v = sum_{j<=k} qd_j z_j x (c - o_j) = w_k x c - sum_{j<=k} qd_j z_j x o_j."""
+    frame, SENSOR_NAMES order.
+
+    The twists equal sensor_kinematics(model, kin).twists(qd) at a third of its cost (it forms
+    the 6 x 8 Jacobians with np.cross): a sensor on link k turns at w_k = sum_{j<=k} qd_j z_j
+    and its origin c moves at v = v_P + w_k x (c - P), P a point of the same link whose
+    velocity v_P = J_P qd the model's point Jacobians give (_ANCHOR_POINT).
+    """
     F = kin.frames[0]
     R = F[_LINKS, :3, :3]
     c = F[_LINKS, :3, 3] + (R @ model.sensor_origins[:, :, None])[..., 0]
-    qz = qd[:, None] * F[1:, :3, 2]
-    w = np.cumsum(qz, axis=0)[_LINKS - 1]
-    m = np.cumsum(_cross(qz, F[1:, :3, 3]), axis=0)[_LINKS - 1]
+    w = (_MOVES * qd) @ F[1:, :3, 2]
+    JP = kin.point_jacobians[0]
+    P = np.empty((_N, 3))
+    for i, a in enumerate(_ANCHORS.tolist()):
+        P[i] = kin.handle_position[0] if a == 0 else F[_ANCHOR_FRAME[a], :3, 3]
+    r = c - P
     twist = np.empty((_N, 6))
-    twist[:, :3] = _cross(w, c) - m
+    twist[:, :3] = (qd @ JP[_ANCHORS]) + w[:, _C1] * r[:, _C2] - w[:, _C2] * r[:, _C1]
     twist[:, 3:] = w
     return c, R, twist
 
