@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
+from mgaxos_kinematics import _compiled
 from mgaxos_kinematics.admittance import AdmittanceConfig
 from mgaxos_kinematics.dh import READY_POSE
 from mgaxos_kinematics.fixtures import fixtures_from_dict
@@ -280,3 +281,46 @@ def test_scapula_rhythm_mode_follows_the_rule(model):
     assert q[0] == pytest.approx(-0.4, abs=1e-4) and rule_calls
     with pytest.raises(ValueError, match="scapula_rule"):
         WearerController(model, config=AdmittanceConfig(scapula_mode="rhythm"))
+
+
+@pytest.mark.skipif(not _compiled.AVAILABLE, reason="numba not installed: no compiled stage")
+@pytest.mark.parametrize("config", [
+    AdmittanceConfig(),
+    AdmittanceConfig(passivity=False),  # reaches the speed caps
+    AdmittanceConfig(scapula_mode="hold", tasks={
+        "position": {"mass": 1.0, "damping": 30.0, "stiffness": 200.0},
+        "rotation": {"mass": 0.01, "damping": 0.3, "stiffness": 2.0},
+        "sew": {"mass": 0.05, "damping": 1.0, "stiffness": 1.0}}),
+    AdmittanceConfig(scapula_mode="rhythm"),
+])
+def test_the_compiled_stage_equals_the_numpy_stage(config):
+    """The same wrench sequence through a compiled and a numpy model: the same commands and
+    targets to 1e-9 over 300 periods (passivity factor, leads, caps, springs, modes)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fast = ExoskeletonModel(allow_out_of_range=True, compiled=True)
+        ref = ExoskeletonModel(allow_out_of_range=True, compiled=False)
+
+    def rule(q, qd):
+        return -0.5 + 0.1 * math.sin(q[2]), 0.05
+
+    ctl_fast = WearerController(fast, config=config, scapula_rule=rule)
+    ctl_ref = WearerController(ref, config=config, scapula_rule=rule)
+    assert ctl_fast._fast and not ctl_ref._fast
+    rng = np.random.default_rng(7)
+    q, qd = READY_POSE.copy(), np.zeros(8)
+    for k in range(300):
+        w = rng.normal(size=(3, 6)) * [3.0, 3.0, 3.0, 0.2, 0.2, 0.2]
+        w[2, :3] += 15.0 * math.sin(0.02 * k)
+        if k % 100 < 15:  # pushes that reach the speed caps
+            w[2, :3] += [0.0, -40.0, 20.0]
+            w[2, 3:] += [2.0, 0.0, 1.0]
+        a, b = ctl_fast.step(q, qd, w, DT), ctl_ref.step(q, qd, w, DT)
+        assert a.ok and b.ok
+        assert np.allclose(a.joint_velocities, b.joint_velocities, atol=1e-9, rtol=1e-9)
+        assert np.allclose(a.task_force, b.task_force, atol=1e-9, rtol=1e-9)
+        assert np.allclose(a.task_rate, b.task_rate, atol=1e-9, rtol=1e-9)
+        assert np.allclose(ctl_fast._x, ctl_ref._x, atol=1e-9, equal_nan=True)
+        assert a.damping_factor == pytest.approx(b.damping_factor, rel=1e-12)
+        qd = a.joint_velocities
+        q = q + qd * DT

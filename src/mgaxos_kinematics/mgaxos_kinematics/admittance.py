@@ -238,28 +238,40 @@ class PassivityObserver:
                  recovery: float, margin: float) -> None:
         self.capacity, self.max_factor = capacity, max_factor
         self.rise, self.recovery, self.margin = rise, recovery, margin
-        self.energy = np.zeros(n_ports)
-        self.total_energy = np.zeros(n_ports)
-        self.factor = 1.0
+        self._n = n_ports
+        self.reset()
 
     def reset(self) -> None:
-        self.energy[:] = 0.0
-        self.total_energy[:] = 0.0
+        # plain floats: three ports, every control period
+        self._energy = [0.0] * self._n
+        self._total = [0.0] * self._n
         self.factor = 1.0
 
-    def update(self, power: np.ndarray, dt: float, enabled: bool) -> float:
+    @property
+    def energy(self) -> np.ndarray:
+        """(n_ports,) the observer's energy [J] (capped at ``capacity``)."""
+        return np.array(self._energy)
+
+    @property
+    def total_energy(self) -> np.ndarray:
+        """(n_ports,) the energy put in at each port since the start or the reset [J]."""
+        return np.array(self._total)
+
+    def update(self, power, dt: float, enabled: bool) -> float:
         """Add one period's port ``power`` [W] (dt [s]); return the damping factor for the
         next period (1 when ``enabled`` is False: the observer still observes)."""
-        self.total_energy += power * dt
-        np.minimum(self.energy + power * dt, self.capacity, out=self.energy)
+        short = False
+        cap, margin = self.capacity, self.margin
+        for i, p in enumerate(power.tolist() if hasattr(power, "tolist") else power):
+            e = self._energy[i] + p * dt
+            self._energy[i] = e if e < cap else cap
+            self._total[i] += p * dt
+            # a port whose banked energy is gone and which is losing energy right now
+            short = short or (e < margin and p < 0.0)
         if not enabled:
             self.factor = 1.0
-            return 1.0
-        # a port whose banked energy is gone and which is losing energy right now
-        short = (self.energy < self.margin) & (power < 0.0)
-        if short.any():
+        elif short:
             self.factor = min(self.factor * math.exp(dt / self.rise), self.max_factor)
         else:
             self.factor = 1.0 + (self.factor - 1.0) * math.exp(-dt / self.recovery)
         return self.factor
-

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _compiled
+from . import _wearer_kernels
 from .dh import (
     MAX_SENSOR_FORCE,
     MAX_SENSOR_TORQUE,
@@ -97,15 +97,16 @@ class SensorKinematics:
         (positive: the arm absorbs it, it moves along the push)."""
         if self._compiled:
             power = np.empty(N_SENSORS)
-            _compiled.sensor_port_power(self.rotations, self.jacobians, _wrench_input(wrenches),
-                                        _velocity_input(joint_velocities), power)
+            _wearer_kernels.sensor_port_power(self.rotations, self.jacobians,
+                                              _wrench_input(wrenches),
+                                              _velocity_input(joint_velocities), power)
             return power
         return np.einsum("si,si->s", self.base_wrenches(wrenches),
                          self.twists(joint_velocities))
 
 
 def _sensor_kinematics_numpy(F: np.ndarray, origins: np.ndarray) -> SensorKinematics:
-    """The reference of the kernel _compiled.sensor_frames (and the path without numba)."""
+    """The reference of the kernel _wearer_kernels.sensor_frames (and the path without numba)."""
     R = F[_FRAMES, :3, :3]  # (3, 3, 3)
     c = F[_FRAMES, :3, 3] + np.einsum("sij,sj->si", R, origins)
     Z = F[1:, :3, 2]  # (8, 3) joint axes z_1..z_8
@@ -142,7 +143,7 @@ def sensor_kinematics(model: ExoskeletonModel, kin: KinematicsBatch | None = Non
     sk = SensorKinematics(np.empty((N_SENSORS, 3)), np.empty((N_SENSORS, 3, 3)),
                           np.empty((N_SENSORS, 6, N_JOINTS)))
     object.__setattr__(sk, "_compiled", True)
-    _compiled.sensor_frames(F, _FRAMES, model.sensor_origins, sk.positions, sk.rotations,
+    _wearer_kernels.sensor_frames(F, _FRAMES, model.sensor_origins, sk.positions, sk.rotations,
                             sk.jacobians)
     return sk
 
@@ -151,7 +152,7 @@ def joint_torques(sk: SensorKinematics, wrenches: np.ndarray) -> np.ndarray:
     """tau = sum_i J_ci^T w_i (8,) [N m] of validated sensor-frame ``wrenches`` (3, 6)."""
     if sk._compiled:
         tau = np.empty(N_JOINTS)
-        _compiled.sensor_torques(sk.rotations, sk.jacobians, _wrench_input(wrenches), tau)
+        _wearer_kernels.sensor_torques(sk.rotations, sk.jacobians, _wrench_input(wrenches), tau)
         return tau
     wb = sk.base_wrenches(wrenches)
     return np.einsum("sij,si->j", sk.jacobians, wb)
@@ -222,12 +223,12 @@ class SensorStage:
                 if joint_velocities is not None:
                     self.power[...] = sk.port_power(wrenches, joint_velocities)
         elif wrenches is None:
-            _compiled.sensor_frames(F, _FRAMES, self.model.sensor_origins, sk.positions,
+            _wearer_kernels.sensor_frames(F, _FRAMES, self.model.sensor_origins, sk.positions,
                                     sk.rotations, sk.jacobians)
         else:
             with_power = joint_velocities is not None
             qd = _velocity_input(joint_velocities) if with_power else self._no_velocities
-            _compiled.sensor_stage(F, _FRAMES, self.model.sensor_origins,
+            _wearer_kernels.sensor_stage(F, _FRAMES, self.model.sensor_origins,
                                    _wrench_input(wrenches), qd, with_power, sk.positions,
                                    sk.rotations, sk.jacobians, self.torques, self.power)
         return sk

@@ -33,11 +33,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _compiled, so3
+from . import _wearer_kernels, so3
 from .admittance import AdmittanceConfig, PassivityObserver, task_forces
 from .fixtures import Fixtures
-from .manipulability import factorize
 from .model import TASK_ROWS, ExoskeletonModel, KinematicsBatch, as_configuration
+from .sensors import _FRAMES as _SENSOR_FRAMES
 from .sensors import N_SENSORS, SensorStage, validate_wrenches
 from .tasks import TASK_NAMES, TaskTargets
 from .tpik import TpikResult, TpikSolver, _stacking
@@ -102,7 +102,7 @@ class WearerController:
 
     The admittance state is one vector of 14 numbers, [xi, p_h (3), R_h (9, row-major),
     phi] [rad, m], its rest pose another. On a compiled model, with the default priority, no
-    fixture and all four tasks active, one kernel does the update (_compiled.
+    fixture and all four tasks active, one kernel does the update (_wearer_kernels.
     admittance_update); otherwise, and as its reference, the numpy method below.
     """
 
@@ -138,6 +138,20 @@ class WearerController:
         self._meas = np.zeros(14)
         self._target = np.zeros(14)
         self._force = np.zeros(8)
+        # the compiled stage's parameters and work arrays (_wearer_kernels.wearer_stage)
+        P = _wearer_kernels
+        self._params = np.zeros(P.N_PARAMS)
+        self._params[P.P_M:P.P_M + 8] = self._M
+        self._params[P.P_D:P.P_D + 8] = self._D
+        self._params[P.P_K:P.P_K + 8] = self._K
+        self._params[P.P_CAPS:P.P_CAPS + 4] = self._caps
+        self._params[P.P_LEADS:P.P_LEADS + 4] = self._leads
+        self._params[P.P_XI_LO], self._params[P.P_XI_HI] = self._xi_range
+        self._params[P.P_MODE] = self._mode
+        self._params[P.P_SPRINGS] = float(self._springs)
+        self._L, self._Linv, self._Q = np.empty((8, 8)), np.empty((8, 8)), np.empty((8, 8))
+        self._starts = np.array([b.start for b in _ALL_BLOCKS], dtype=np.int64)
+        self._stops = np.array([b.stop for b in _ALL_BLOCKS], dtype=np.int64)
         self.reset()
 
     def reset(self) -> None:
@@ -173,10 +187,8 @@ class WearerController:
         except (ValueError, TypeError) as exc:
             return self._refuse(str(exc), t0)
         kin = self.model.evaluate(q[None])
-        sensors = self._sensors
-        sensors.update(kin, w, qd)
-        tau, power = sensors.torques.copy(), sensors.power.copy()
-        targets, force, blocked, names = self._admit(q, qd, kin, tau, dt)
+        targets, force, blocked, names = self._stage(q, qd, w, kin, dt)
+        tau, power = self._sensors.torques.copy(), self._sensors.power.copy()
         stage = time.perf_counter() - t0
         res = self.solver.step(q, targets, dt, kin=kin)
         t1 = time.perf_counter()
@@ -209,19 +221,19 @@ class WearerController:
         m[13] = kin.sew_angle[0]
         return m
 
-    def _admit(self, q, qd, kin: KinematicsBatch, tau: np.ndarray, dt: float):
-        """This period's targets: (targets, task forces (8,), wall blocked, names of the
-        active tasks in priority order)."""
-        meas = self._measure(q, kin)
-        x = self._x
+    def _stage(self, q, qd, w, kin: KinematicsBatch, dt: float):
+        """The sensors and the admittance: this period's (targets, task forces (8,), wall
+        blocked, names of the active tasks in priority order); the joint torque and port
+        powers are left in the sensor stage's buffers."""
+        x, phi = self._x, float(kin.sew_angle[0])
+        sew_on = math.isfinite(phi)
         if not self._anchored:
-            x[:] = meas
-            self._rest[:] = meas
+            x[:] = self._measure(q, kin)
+            self._rest[:] = x
             self._v[:] = 0.0
             self._anchored = True
-        sew_on = math.isfinite(meas[13])
         if sew_on and not math.isfinite(x[13]):
-            x[13], self._v[7] = meas[13], 0.0  # phi is defined again: start from where it is
+            x[13], self._v[7] = phi, 0.0  # phi is defined again: start from where it is
         elif not sew_on:
             x[13], self._v[7] = math.nan, 0.0
         names = tuple(n for n in self.solver.config.priority if n != "sew" or sew_on)
@@ -229,16 +241,22 @@ class WearerController:
         if self._mode == 1:
             xi_given, rate_given = self.scapula_rule(q, qd)
         if sew_on and self._fast:
-            fac = factorize(kin.jacobian[0], _ALL_BLOCKS, self.solver.config.
-                            singular_value_cutoff, True)
-            if fac.full_rank and _compiled.admittance_update(
-                    fac.Linv, fac.Q, tau, self._M, self._D, self._K, self.observer.factor,
-                    dt, self._caps, self._leads, self._mode, xi_given, rate_given,
-                    *self._xi_range, True, self._springs, x, self._rest, meas, self._v,
-                    self._force, self._target):
+            P, sk = self._params, self._sensors.kinematics
+            P[_wearer_kernels.P_FACTOR], P[_wearer_kernels.P_DT] = self.observer.factor, dt
+            P[_wearer_kernels.P_XI_GIVEN], P[_wearer_kernels.P_RATE_GIVEN] = xi_given, rate_given
+            self._meas[0] = q[0]
+            if _wearer_kernels.wearer_stage(
+                    kin.frames[0], _SENSOR_FRAMES, self.model.sensor_origins, w, qd, True,
+                    kin.jacobian[0], kin.handle_position[0], phi, self._starts,
+                    self._stops, self.solver.config.singular_value_cutoff, P, x,
+                    self._rest, self._meas, self._v, sk.positions, sk.rotations,
+                    sk.jacobians, self._sensors.torques, self._sensors.power, self._force,
+                    self._target, self._L, self._Linv, self._Q):
                 return self._targets(True), self._force.copy(), False, names
-        return self._admit_numpy(q, qd, kin, tau, dt, meas, sew_on, names, xi_given,
-                                 rate_given)
+        else:
+            self._sensors.update(kin, w, qd)
+        return self._admit_numpy(q, qd, kin, self._sensors.torques, dt,
+                                 self._measure(q, kin), sew_on, names, xi_given, rate_given)
 
     def _targets(self, sew_on: bool) -> TaskTargets:
         t, v = self._target, self._v
@@ -250,7 +268,7 @@ class WearerController:
             sew_rate=float(v[7]) if sew_on else 0.0)
 
     def _admit_numpy(self, q, qd, kin, tau, dt, meas, sew_on, names, xi_given, rate_given):
-        """The admittance update in numpy (the reference of _compiled.admittance_update)."""
+        """The admittance update in numpy (the reference of _wearer_kernels.admittance_update)."""
         blocks, rows, every_row = _stacking(names)
         J = kin.jacobian[0]
         force = np.full(8, np.nan)
