@@ -290,3 +290,36 @@ def wearer_stage(F, frames, origins, wrenches, qd, with_power, J, hand_position,
     if not blocks_full_rank(L, J, starts, stops, cutoff):
         return False
     return admittance_update(Linv, Q, tau, params, True, x, rest, meas, v, force, target)
+
+
+@njit
+def reanchor(J, qd, held, meas, x, v, dt, mode):
+    """The anti-windup of wearer.WearerController._anti_windup (its numpy reference): for each
+    task k held (TASK_NAMES order), its rates become the executed J_k qd and its next target
+    the measured value moved by that (the scapula's only when it runs by admittance)."""
+    a = np.zeros(8)
+    for r in range(8):
+        s = 0.0
+        for j in range(8):
+            s += J[r, j] * qd[j]
+        a[r] = s
+    if held[0]:
+        v[0] = a[0]
+        if mode == 0:
+            x[0] = meas[0] + a[0] * dt
+    if held[1]:
+        for k in range(1, 4):
+            v[k] = a[k]
+            x[k] = meas[k] + a[k] * dt
+    if held[2]:
+        for k in range(4, 7):
+            v[k] = a[k]
+        E = np.empty((3, 3))
+        _exp_into(a[4] * dt, a[5] * dt, a[6] * dt, E)
+        R = x[4:13].reshape((3, 3))
+        R[:, :] = meas[4:13].reshape((3, 3))
+        _premultiply(E, R)
+    if held[3]:
+        v[7] = a[7]
+        if math.isfinite(meas[13]):
+            x[13] = _wrap(meas[13] + a[7] * dt)

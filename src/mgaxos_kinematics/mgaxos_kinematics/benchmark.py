@@ -13,6 +13,13 @@ that the machine's load, which varies on a shared 2-core host, weighs on all of 
   gradients, reconstruction, joint and velocity limits), with the numba kernels, and
   ``tpik numpy`` on the numpy path alone (MGAXOS_NO_NUMBA=1's code);
 - ``dls``: the project's DLS baseline (damped inverse of the stacked 8x8 Jacobian);
+- ``wearer``: the wearer mode's full step (WearerController.step: the three sensor wrenches
+  validated, the sensor stage, the task forces, the admittance, then the same TpikSolver
+  step), the wearer pulling the handle along the same line through a 3 kN/m spring at the
+  handle with small forces at the cuffs; ``wearer numpy`` on the numpy path. A twin
+  TpikSolver steps on the very configurations and targets of each wearer step (timed apart,
+  its state fed the same sequence, so the same free, transition and reconstructing steps):
+  the ratio of the two is the cost of the admittance stage (the issue's budget: 1.2);
 - ``pink``: pink's QP step (github stephane-caron/pink, PyPI ``pin-pink``) on the same arm,
   its model built from this project's URDF (urdf.py): a 6-D frame task on the handle plus a
   posture task, position and velocity limits, solved by daqp; the time of one step is
@@ -46,7 +53,9 @@ from . import _compiled, so3
 from .dh import READY_POSE, LinkLengths
 from .dls import DlsSolver
 from .model import ExoskeletonModel
+from .sensors import sensor_kinematics
 from .tpik import TaskTargets, TpikConfig, TpikSolver
+from .wearer import WearerController
 
 #: Steps of one pass along the line before it restarts from READY_POSE.
 LINE_STEPS = 600
@@ -102,6 +111,57 @@ class _SolverCase:
 
     def extra(self) -> dict:
         return {"reconstructing_fraction": self.reconstructing / max(self.steps, 1)}
+
+
+class _WearerCase:
+    """The wearer mode pulled along the line: a 3 kN/m spring from the line's point to the
+    handle sensor (saturated at 40 N), 1-2 N at the cuffs."""
+
+    STIFFNESS, MAX_FORCE = 3000.0, 40.0
+    CUFFS = np.array([[0.5, -1.0, 1.5], [-1.0, 0.5, 1.0]])
+
+    def __init__(self, model: ExoskeletonModel, cfg: TpikConfig) -> None:
+        self.model = model
+        self.controller = WearerController(model, TpikSolver(model, cfg))
+        self.twin = TpikSolver(model, cfg)
+        self.line = _Line(model, cfg.dt)
+        self.qd = np.zeros(8)
+        self.stage: list[float] = []
+        self.tpik: list[float] = []
+
+    def _wrenches(self, q, goal) -> np.ndarray:
+        sk = sensor_kinematics(self.model, q=q)
+        f = self.STIFFNESS * (goal - sk.positions[2])
+        n = float(np.linalg.norm(f))
+        if n > self.MAX_FORCE:
+            f *= self.MAX_FORCE / n
+        w = np.zeros((3, 6))
+        w[:2, :3] = self.CUFFS
+        w[2, :3] = sk.rotations[2].T @ f
+        return w
+
+    def run(self, n: int, out: list[float]) -> None:
+        line, ctl = self.line, self.controller
+        for _ in range(n):
+            if line.k % LINE_STEPS == 0:
+                ctl.reset()
+                self.qd = np.zeros(8)
+            w = self._wrenches(line.q, line.next_targets().handle_position)
+            t0 = time.perf_counter_ns()
+            res = ctl.step(line.q, self.qd, w)
+            out.append((time.perf_counter_ns() - t0) * 1e-3)
+            t0 = time.perf_counter_ns()
+            twin = self.twin.step(line.q, res.targets)
+            self.tpik.append((time.perf_counter_ns() - t0) * 1e-3)
+            if not np.array_equal(twin.joint_velocities, res.joint_velocities):
+                raise AssertionError("the twin solver left the wearer's sequence")
+            self.stage.append(res.stage_time * 1e6)
+            self.qd = res.joint_velocities
+            line.q = line.q + self.qd * line.dt
+
+    def extra(self) -> dict:
+        return {"stage_median_us": float(np.median(self.stage)) if self.stage else None,
+                "tpik_same_steps": _stats(self.tpik) if self.tpik else None}
 
 
 class _PinkCase:
@@ -188,6 +248,9 @@ def _cases(numpy_only: bool) -> tuple[dict, list[str]]:
         notes.append(f"compiled kernels: not available ({_compiled.UNAVAILABLE_REASON})"
                      if not _compiled.AVAILABLE else "compiled kernels: off (--numpy-only)")
     cases["tpik numpy"] = _SolverCase(TpikSolver(numpy_model, cfg), numpy_model)
+    if "tpik" in cases:
+        cases["wearer"] = _WearerCase(cases["tpik"].solver.model, cfg)
+    cases["wearer numpy"] = _WearerCase(numpy_model, cfg)
     dls_model = numpy_model if "tpik" not in cases else cases["tpik"].solver.model
     cases["dls"] = _SolverCase(DlsSolver(dls_model, cfg), dls_model)
     try:
@@ -249,6 +312,16 @@ def main(argv: list[str] | None = None) -> int:
           + ", ".join(f"{x:.2f}" for x in report["load_after"]))
     for note in notes:
         print(note)
+    for wearer in ("wearer", "wearer numpy"):
+        if wearer in report:
+            r = report[wearer]
+            same = r["tpik_same_steps"]
+            r["ratio_to_tpik_median"] = r["median_us"] / same["median_us"]
+            r["ratio_to_tpik_mean"] = r["mean_us"] / same["mean_us"]
+            print(f"{wearer}: {r['ratio_to_tpik_median']:.2f}x (median; mean "
+                  f"{r['ratio_to_tpik_mean']:.2f}x) the TPIK step alone on the same steps "
+                  f"({same['median_us']:.1f} us median); the wearer stage "
+                  f"{r['stage_median_us']:.1f} us median")
     print(f"{'case':12s} {'median':>10s} {'p99':>10s} {'max':>10s} {'x pink':>7s}")
     for name in cases:
         r = report[name]

@@ -168,6 +168,11 @@ class WearerController:
         return (self.model.compiled and not self.fixtures
                 and self.solver.config.priority == TASK_NAMES)
 
+    def _names(self, sew_on: bool) -> tuple[str, ...]:
+        """The active tasks in priority order (the SEW task only where phi is defined)."""
+        prio = self.solver.config.priority
+        return prio if sew_on else tuple(n for n in prio if n != "sew")
+
     # -- the period ----------------------------------------------------------------------
     def step(self, q, qd, wrenches, dt: float | None = None) -> WearerResult:
         """Joint velocities for one period from the measured joint state and the three
@@ -236,7 +241,7 @@ class WearerController:
             x[13], self._v[7] = phi, 0.0  # phi is defined again: start from where it is
         elif not sew_on:
             x[13], self._v[7] = math.nan, 0.0
-        names = tuple(n for n in self.solver.config.priority if n != "sew" or sew_on)
+        names = self._names(sew_on)
         xi_given = rate_given = 0.0
         if self._mode == 1:
             xi_given, rate_given = self.scapula_rule(q, qd)
@@ -355,17 +360,24 @@ class WearerController:
     def _anti_windup(self, q, kin: KinematicsBatch, res: TpikResult, names, blocked: bool,
                      dt: float) -> np.ndarray:
         """Re-anchor the tasks the solver held back (module docstring, step 5)."""
-        held = np.zeros(_NT, dtype=bool)
         if not self.config.anti_windup:
-            return held
-        every = bool(res.joint_limited.any()) or res.velocity_scale < 1.0
-        for name in names:
-            i = _TASK_INDEX[name]
-            held[i] = every or bool(res.reconstructing[i]) or (name == "position" and blocked)
+            return np.zeros(_NT, dtype=bool)
+        if res.velocity_scale < 1.0 or res.joint_limited.any():
+            held = np.ones(_NT, dtype=bool)
+        else:
+            held = res.reconstructing.copy()
+            held[1] |= blocked
+        if len(names) < _NT:  # only the active tasks
+            held &= np.isin(TASK_NAMES, names)
         if not held.any():
             return held
+        meas = self._measure(q, kin)
+        if self._fast and not math.isnan(meas[13]):
+            _wearer_kernels.reanchor(kin.jacobian[0], res.joint_velocities, held, meas,
+                                     self._x, self._v, dt, self._mode)
+            return held
         achieved = kin.jacobian[0] @ res.joint_velocities  # (8,) executed task rates
-        x, meas = self._x, self._measure(q, kin)
+        x = self._x
         for name in names:
             i = _TASK_INDEX[name]
             if not held[i]:
