@@ -50,16 +50,8 @@ from .reconstruction import guard as _guard
 from .servo_model import ServoLag, validate_servo_lag
 from .tasks import TASK_DIMS, TASK_NAMES, InvalidTargets, TaskTargets
 
-__all__ = [
-    "DifferentialIkSolver",
-    "InvalidTargets",
-    "StackedTasks",
-    "TaskTargets",
-    "TpikConfig",
-    "TpikResult",
-    "TpikSolver",
-    "reconstruction_weight",
-]
+__all__ = ["DifferentialIkSolver", "InvalidTargets", "StackedTasks", "TaskTargets",
+           "TpikConfig", "TpikResult", "TpikSolver", "reconstruction_weight"]
 
 _N = 8
 _ALL_ROWS = list(range(8))
@@ -334,10 +326,8 @@ class DifferentialIkSolver:
     # -- the step ------------------------------------------------------------------------
     def step(self, q, targets: TaskTargets, dt: float | None = None,
              kin: KinematicsBatch | None = None) -> TpikResult:
-        """Joint velocities that move the tasks toward ``targets`` over one period.
-
-        ``kin``, when given, is ``model.evaluate(q[None])`` of this very ``q``, already
-        evaluated by the caller (the wearer stage): it is not evaluated again.
+        """Joint velocities that move the tasks toward ``targets`` over one period (``kin``:
+        model.evaluate(q[None]) of this very q, when the caller has it already).
 
         Never raises for bad input: a rejected input gives zero velocities, ``ok=False`` and
         the reason in ``error``.
@@ -357,8 +347,7 @@ class DifferentialIkSolver:
             res.solve_time = time.perf_counter() - t0
             return res
 
-        if kin is None:
-            kin = self.model.evaluate(q[None])
+        kin = self.model.evaluate(q[None]) if kin is None else kin
         servo = self._servo
         self._carried = servo.carried(self._servo_v) if servo.lags else None
         res = self._solve(q, kin, targets, dt)
