@@ -20,7 +20,7 @@ import pytest
 
 from mgaxos_kinematics.dh import READY_POSE, LinkLengths
 from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.ros.params import ParameterError
+from mgaxos_kinematics.node_params import ParameterError
 from mgaxos_trajectory.console import access, protocol
 from mgaxos_trajectory.console.logic import ConsoleConfig, ConsoleLogic, RateLimiter
 from mgaxos_trajectory.console.protocol import ConsoleRequestError, parse_request

@@ -34,7 +34,7 @@ from mgaxos_kinematics.control import (
 )
 from mgaxos_kinematics.dh import JOINT_NAMES, LENGTH_RANGES, LinkLengths
 from mgaxos_kinematics.limits import JointLimits
-from mgaxos_kinematics.ros.params import (
+from mgaxos_kinematics.node_params import (
     LogThrottle,
     ParameterError,
     ParamSpec,
@@ -825,7 +825,7 @@ def test_launch_helpers(tmp_path):
 
 
 def test_callback_load_counts_and_shares():
-    from mgaxos_kinematics.ros.params import CallbackLoad
+    from mgaxos_kinematics.node_params import CallbackLoad
 
     t = [100.0]
     load = CallbackLoad(lambda: t[0])

@@ -1,4 +1,4 @@
-"""The DDS environments of mgaxos_kinematics.ros.dds: loopback default, two-machine profiles."""
+"""The DDS environments of mgaxos_kinematics.dds: loopback default, two-machine profiles."""
 
 import os
 import xml.etree.ElementTree as ET
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from mgaxos_kinematics.ros import dds
+from mgaxos_kinematics import dds
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 NS = {"c": "https://cdds.io/config"}
@@ -86,7 +86,7 @@ def test_cli_prints_the_environment(tmp_path, capsys):
 
 
 def test_use_loopback_dds_adds_the_test_domain_offset(monkeypatch):
-    from mgaxos_kinematics.ros.dds import DOMAIN_OFFSET_VARIABLE, use_loopback_dds
+    from mgaxos_kinematics.dds import DOMAIN_OFFSET_VARIABLE, use_loopback_dds
 
     config = Path(__file__).resolve().parents[1] / "config"
     for key in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "ROS_AUTOMATIC_DISCOVERY_RANGE",

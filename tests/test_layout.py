@@ -8,8 +8,8 @@ included, so no rclpy is needed here. The rules:
     directory (the package's ROS adapters);
 (b) no node module (``*_node.py``) imports another node module;
 (c) every node module imports its helpers from :mod:`mgaxos_kinematics.ros.node_tools`;
-(d) a module outside ``ros/`` imports from a ``ros`` subpackage only the rclpy-free modules
-    named in :data:`IMPORTABLE_FROM_OUTSIDE_ROS`, each with the reason. The console-script
+(d) a module outside ``ros/`` imports no module of a ``ros`` subpackage (the rclpy-free
+    helpers every node shares live outside ``ros/``: ``node_params``, ``dds``). The console-script
     launchers (``_entry.py``) reach their node module by name at run time
     (``importlib.import_module``), which is why they run without ROS; they have no import
     statement of a ``ros`` module to allow.
@@ -33,17 +33,6 @@ ROS_PACKAGES = frozenset({
 
 #: The one module every node imports its helpers from.
 NODE_TOOLS = "mgaxos_kinematics.ros.node_tools"
-
-#: Modules of a ``ros`` subpackage that rclpy-free code may import, and why.
-IMPORTABLE_FROM_OUTSIDE_ROS = {
-    "mgaxos_kinematics.ros.params": (
-        "ParamSpec / merge_parameters / ParameterError are the parameter contract: the nodes' "
-        "rclpy-free logic (control.settings, goal, teleop and console logic) declares and "
-        "validates its parameters with them, so that it is tested without ROS"),
-    "mgaxos_kinematics.ros.dds": (
-        "the DDS environments are plain os.environ work; goal_logic, which finds the config "
-        "directory, hands the loopback one to the launch files and the campaigns"),
-}
 
 #: (importer, ROS adapter module) pairs where rclpy-free code starts a ROS adapter at run time,
 #: and why. Each import must stay inside a function, so that importing the module needs no ROS.
@@ -157,24 +146,10 @@ def test_every_node_imports_node_tools(rel):
 
 @pytest.mark.parametrize("rel", sorted(r for r in FILES if not _in_ros(r)))
 def test_outside_ros_imports_only_the_rclpy_free_ros_modules(rel):
-    """(d) code outside ``ros/`` imports no ROS adapter (see IMPORTABLE_FROM_OUTSIDE_ROS)."""
+    """(d) code outside ``ros/`` imports no ROS adapter."""
     bad = [f"{rel}:{line}: {text}" for line, module, text in _imports(rel)
-           if _is_ros_module(module) and module not in IMPORTABLE_FROM_OUTSIDE_ROS
-           and (rel, module) not in RUN_TIME_ROS_IMPORTS]
-    assert not bad, ("module outside ros/ imports a ROS adapter (only "
-                     f"{sorted(IMPORTABLE_FROM_OUTSIDE_ROS)} may be):\n" + "\n".join(bad))
-
-
-@pytest.mark.parametrize("module", sorted(IMPORTABLE_FROM_OUTSIDE_ROS))
-def test_importable_ros_modules_are_rclpy_free(module):
-    """What (d) allows must stay importable without ROS: no ROS import, nor one of an
-    adapter of ours."""
-    assert module in MODULES, f"{module} does not exist: update IMPORTABLE_FROM_OUTSIDE_ROS"
-    rel = MODULES[module]
-    bad = [f"{rel}:{line}: {text}" for line, m, text in _imports(rel)
-           if m.split(".")[0] in ROS_PACKAGES
-           or (_is_ros_module(m) and m not in IMPORTABLE_FROM_OUTSIDE_ROS)]
-    assert not bad, f"{module} must stay rclpy-free:\n" + "\n".join(bad)
+           if _is_ros_module(module) and (rel, module) not in RUN_TIME_ROS_IMPORTS]
+    assert not bad, "module outside ros/ imports a ROS adapter:\n" + "\n".join(bad)
 
 
 @pytest.mark.parametrize("pkg", _package_dirs(), ids=lambda p: p.name)

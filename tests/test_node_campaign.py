@@ -23,7 +23,7 @@ from mgaxos_kinematics.control import (
     tpik_param_specs,
 )
 from mgaxos_kinematics.limits import JointLimits
-from mgaxos_kinematics.ros.params import ParameterError, merge_parameters
+from mgaxos_kinematics.node_params import ParameterError, merge_parameters
 from mgaxos_trajectory.campaigns import node_cases, node_measure, node_report, nodes
 
 # command_to_targets' norm of a 1e300 vector overflows to inf (and is then rejected, as it must)

@@ -25,7 +25,7 @@ from mgaxos_kinematics.control import (
     MAX_LINEAR_RATE,
     command_to_targets,
 )
-from mgaxos_kinematics.ros.params import ParameterError
+from mgaxos_kinematics.node_params import ParameterError
 from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_trajectory import _entry, rhythm
 from mgaxos_trajectory.scenario import load_scenario

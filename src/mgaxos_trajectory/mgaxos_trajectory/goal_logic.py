@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 
 from mgaxos_kinematics import so3
+from mgaxos_kinematics.dds import loopback_dds_environment
 from mgaxos_kinematics.dh import JOINT_NAMES
 from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.ros.dds import loopback_dds_environment
 from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
 
 from . import primitives as prim

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import pytest
 
-from mgaxos_kinematics.ros.dds import use_loopback_dds
+from mgaxos_kinematics.dds import use_loopback_dds
 
 DDS_ENV = use_loopback_dds(Path(__file__).resolve().parents[3] / "config", 81)
 

@@ -75,7 +75,7 @@ if shutil.which("ros2") is None:
     pytest.skip("the ros2 command is not on PATH: ROS 2 Jazzy not sourced",
                 allow_module_level=True)
 
-from mgaxos_kinematics.ros.dds import (  # noqa: E402
+from mgaxos_kinematics.dds import (  # noqa: E402
     DISCOVERY_OVERRIDES,
     loopback_dds_environment,
     network_dds_environment,

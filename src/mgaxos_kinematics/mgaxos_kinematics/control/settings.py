@@ -1,12 +1,12 @@
 """The TPIK node's parameters and the settings built from them, validated as one unit.
 
 * :func:`tpik_param_specs`: every parameter of the ``tpik`` node as a
-  :class:`~mgaxos_kinematics.ros.params.ParamSpec`, defaults taken from ``dh.py``,
+  :class:`~mgaxos_kinematics.node_params.ParamSpec`, defaults taken from ``dh.py``,
   ``limits.py`` and :class:`~mgaxos_kinematics.tpik.TpikConfig` (never restated); deployment
   choices live in config/tpik.yaml.
 * :func:`build_tpik_settings` validates a WHOLE parameter set and builds the new
   :class:`TpikSettings` (config, limits, model, solver) or raises
-  :class:`~mgaxos_kinematics.ros.params.ParameterError`; the node swaps settings in one
+  :class:`~mgaxos_kinematics.node_params.ParameterError`; the node swaps settings in one
   assignment, so a change applies all-or-nothing.
 
 Units: SI (m, rad, s) unless a name says otherwise; vectors in the base frame 0.
@@ -25,7 +25,7 @@ import numpy as np
 from ..dh import JOINT_NAMES, LENGTH_RANGES, LinkLengthError, LinkLengths
 from ..limits import JointLimits
 from ..model import SEW_REFERENCE, ExoskeletonModel
-from ..ros.params import ParameterError, ParamSpec, merge_parameters
+from ..node_params import ParameterError, ParamSpec, merge_parameters
 from ..tasks import TASK_NAMES
 from ..tpik import TpikConfig, TpikSolver
 from .commands import MAX_STAMP_LEAD, STATUS_TASK_NAMES

@@ -11,8 +11,9 @@
 * Throttled logging and callback load: :class:`LogThrottle`, :class:`CallbackLoad`.
 * Loopback DDS set-up: :func:`use_loopback_dds`.
 
-The rclpy-free pieces live in :mod:`.params` and :mod:`.dds` (tested without ROS) and are
-re-exported here, so that a node needs this one import.
+The rclpy-free pieces live outside ``ros/``, in :mod:`mgaxos_kinematics.node_params` and
+:mod:`mgaxos_kinematics.dds` (tested without ROS), and are re-exported here, so that a node
+needs this one import.
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from .dds import use_loopback_dds
-from .params import (
+from ..dds import use_loopback_dds
+from ..node_params import (
     CallbackLoad,
     LogThrottle,
     ParameterError,

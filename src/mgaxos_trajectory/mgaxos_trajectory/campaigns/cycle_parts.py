@@ -10,7 +10,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from mgaxos_kinematics.ros.params import next_deadline
+from mgaxos_kinematics.node_params import next_deadline
 
 from .node_measure import rate_from_stamps
 from .node_report import _fmt
@@ -110,7 +110,7 @@ def deadline_loop(seconds: float, period: float, work: Callable[[], None] = lamb
                   clock: Callable[[], float] = time.monotonic,
                   sleep: Callable[[float], None] = time.sleep) -> list[float]:
     """Run ``work`` every ``period`` for ``seconds`` sleeping to absolute deadlines
-    (:func:`mgaxos_kinematics.ros.params.next_deadline`, the tpik node's schedule: a late
+    (:func:`mgaxos_kinematics.node_params.next_deadline`, the tpik node's schedule: a late
     cycle skips the deadlines it missed). Returns each cycle's start."""
     if not (period > 0 and seconds > 0):
         raise ValueError("period and seconds must be positive")

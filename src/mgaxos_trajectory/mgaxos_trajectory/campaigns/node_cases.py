@@ -24,7 +24,7 @@ from mgaxos_kinematics.control import (
 from mgaxos_kinematics.dh import JOINT_NAMES, LinkLengths
 from mgaxos_kinematics.limits import JointLimits
 from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.ros.params import ParameterError, merge_parameters
+from mgaxos_kinematics.node_params import ParameterError, merge_parameters
 
 
 def blank_command() -> SimpleNamespace:

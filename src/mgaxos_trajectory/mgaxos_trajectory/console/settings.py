@@ -41,7 +41,7 @@ class ConsoleSettings:
 def console_param_specs() -> list:
     """Parameters of the console node (defaults from ConsoleConfig and dh.LinkLengths)."""
     from mgaxos_kinematics.dh import LENGTH_RANGES, LinkLengths
-    from mgaxos_kinematics.ros.params import ParamSpec
+    from mgaxos_kinematics.node_params import ParamSpec
 
     c = ConsoleConfig()
     lengths = LinkLengths()
@@ -92,7 +92,7 @@ def build_console_settings(values: Mapping[str, Any]) -> ConsoleSettings:
     Raises:
         ParameterError: naming the parameter at fault.
     """
-    from mgaxos_kinematics.ros.params import ParameterError, merge_parameters
+    from mgaxos_kinematics.node_params import ParameterError, merge_parameters
 
     # the teleop node's reading of the same link_lengths.* parameters (one source)
     from ..teleop.settings import model_from_parameters

@@ -3,7 +3,7 @@
 ``dds_interface:=<name> dds_peers:=<addr>[,<addr>...]`` put the launched nodes on a real
 two-machine command/control split: a Cyclone DDS profile generated for that interface and
 those peers (every host of the split, this one included;
-:func:`mgaxos_kinematics.ros.dds.network_dds_profile`) is written to the launch's log directory
+:func:`mgaxos_kinematics.dds.network_dds_profile`) is written to the launch's log directory
 and used by every node the launch file starts; multicast stays off. Without them (the
 default) ``dds_localhost:=true`` keeps today's loopback profile
 (config/cyclonedds-localhost.xml), and ``dds_localhost:=false`` leaves the environment as it
@@ -17,7 +17,7 @@ from pathlib import Path
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable, UnsetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 
-from mgaxos_kinematics.ros.dds import launch_dds_environment
+from mgaxos_kinematics.dds import launch_dds_environment
 
 __all__ = ["dds_actions", "dds_arguments"]
 

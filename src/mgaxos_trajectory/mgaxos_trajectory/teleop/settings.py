@@ -25,7 +25,7 @@ from mgaxos_kinematics.control import (
 )
 from mgaxos_kinematics.dh import LENGTH_RANGES, LinkLengthError, LinkLengths
 from mgaxos_kinematics.model import ExoskeletonModel
-from mgaxos_kinematics.ros.params import ParameterError, ParamSpec, merge_parameters
+from mgaxos_kinematics.node_params import ParameterError, ParamSpec, merge_parameters
 from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_kinematics.urdf import HANDLE_LINK
 
