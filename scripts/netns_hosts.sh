@@ -26,7 +26,7 @@
 # Idempotent: `up` first removes what a failed or interrupted run left behind, and removes
 # everything again if any step of it fails (trap); `down` of nothing is a no-op. Needs root
 # (ip netns); refuses to run without it. One user at a time: the two-host test
-# (src/mgaxos_trajectory/test/test_two_hosts.py) serialises its runs with flock on
+# (src/mgaxos_campaigns/test/test_two_hosts.py) serialises its runs with flock on
 # /run/lock/mgaxos_netns_hosts.lock; take the same lock around manual use while a test may run:
 #   sudo flock /run/lock/mgaxos_netns_hosts.lock bash scripts/netns_hosts.sh up
 set -Eeuo pipefail

@@ -4,7 +4,7 @@
 #   bash scripts/simulate.sh [extra mgaxos-sim arguments]
 #
 # Needs only Python >= 3.10 with pip and venv (PYTHON=/path/to/python3 picks the interpreter).
-# Creates .venv in the repo if missing, pip-installs the three Python packages (editable) plus
+# Creates .venv in the repo if missing, pip-installs the four Python packages (editable) plus
 # matplotlib, pyyaml and rosbags, then runs
 #   mgaxos-sim --scenario all --out results [extra arguments]
 # from the repo root. Extra arguments are passed through and may override those defaults.
@@ -23,6 +23,10 @@ mgaxos_pip_install simulate \
     -e src/mgaxos_servo_sim \
     -e src/mgaxos_trajectory \
     matplotlib pyyaml rosbags
+# then the proving ground, which needs all three, in a pip run of its own: it owns the
+# mgaxos-campaign script, which a venv made before it was split off (mgaxos_trajectory's then)
+# would lose to that older package's uninstall within one pip run
+mgaxos_pip_install simulate-campaigns -e src/mgaxos_campaigns
 
 # the defaults, unless the extra arguments give their own
 defaults=(--scenario all --out results)

@@ -5,7 +5,7 @@
 #   MGAXOS_SLOW=1 bash scripts/test.sh     # also the slow cases (what .ci/run does)
 #
 # Needs only Python >= 3.10 with pip and venv (PYTHON=/path/to/python3 picks the interpreter).
-# Creates .venv in the repo if missing, pip-installs the three Python packages (editable, with
+# Creates .venv in the repo if missing, pip-installs the four Python packages (editable, with
 # their [test] extras) plus pytest, hypothesis, ruff, rosbags, matplotlib and pyyaml, then runs
 #   ruff check .
 #   python -m pytest tests -m "not slow" [extra arguments]     (without -m when MGAXOS_SLOW=1)
@@ -26,6 +26,10 @@ mgaxos_pip_install test \
     -e "src/mgaxos_servo_sim[test]" \
     -e "src/mgaxos_trajectory[test]" \
     pytest hypothesis "ruff==0.17.*" rosbags matplotlib pyyaml
+# then the proving ground, which needs all three, in a pip run of its own: it owns the
+# mgaxos-campaign script, which a venv made before it was split off (mgaxos_trajectory's then)
+# would lose to that older package's uninstall within one pip run
+mgaxos_pip_install test-campaigns -e "src/mgaxos_campaigns[test]"
 
 failed=()
 

@@ -1,7 +1,7 @@
-"""Fast versions of the safety campaign (mgaxos_trajectory.campaigns, issue 6) for the suite.
+"""Fast versions of the safety campaign (mgaxos_campaigns, issue 6) for the suite.
 
 The full campaign (10,000 trajectories, one simulated hour) is ``python -m
-mgaxos_trajectory.campaigns.library``; here the same code runs on 120 trajectories and two simulated
+mgaxos_campaigns.library``; here the same code runs on 120 trajectories and two simulated
 minutes (marked ``slow``: CI runs them, ``MGAXOS_SLOW=1 bash scripts/test.sh`` too), and the
 checks themselves are tested on synthetic runs (a monitor that never fires would prove
 nothing).
@@ -21,9 +21,7 @@ import math
 import numpy as np
 import pytest
 
-from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
-from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
-from mgaxos_trajectory.campaigns import (
+from mgaxos_campaigns import (
     cases,
     circle,
     common,
@@ -32,8 +30,10 @@ from mgaxos_trajectory.campaigns import (
     report,
     trajectories,
 )
-from mgaxos_trajectory.campaigns import fuzz as fuzz_mod  # the fixture is named fuzz
-from mgaxos_trajectory.campaigns import long_run as long_run_mod  # the fixture is long_run
+from mgaxos_campaigns import fuzz as fuzz_mod  # the fixture is named fuzz
+from mgaxos_campaigns import long_run as long_run_mod  # the fixture is long_run
+from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
+from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
 from mgaxos_trajectory.primitives import TrajectoryError
 
 SEED = 0

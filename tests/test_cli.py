@@ -16,9 +16,9 @@ from pathlib import Path
 
 import pytest
 
+from mgaxos_campaigns import library as campaign
 from mgaxos_kinematics import _entry
 from mgaxos_kinematics import urdf as urdf_cli
-from mgaxos_trajectory.campaigns import library as campaign
 
 ROOT = Path(__file__).resolve().parents[1]
 NODE_SCRIPTS = {  # console script -> (package, launcher module, node module)

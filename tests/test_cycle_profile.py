@@ -1,4 +1,4 @@
-"""Tests of the cycle profile's measuring parts (mgaxos_trajectory.campaigns.cycle_parts; no ROS
+"""Tests of the cycle profile's measuring parts (mgaxos_campaigns.cycle_parts; no ROS
 needed) and a smoke run of the profile where ROS 2 Jazzy and the built packages are there."""
 
 from __future__ import annotations
@@ -11,8 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from mgaxos_trajectory.campaigns import cycle_parts, cycle_profile
-from mgaxos_trajectory.campaigns.cycle_parts import REST, PartTimer, deadline_loop, late_periods
+from mgaxos_campaigns import cycle_parts
+from mgaxos_campaigns.cycle_parts import REST, PartTimer, deadline_loop, late_periods
+from mgaxos_campaigns.ros import cycle_profile
 
 
 class _Clock:
@@ -187,7 +188,7 @@ def _ros_ready() -> str | None:
 def test_smoke_run_under_ros(tmp_path):
     domain = os.environ.get("MGAXOS_PROFILE_DOMAIN_ID", "84")
     proc = subprocess.run(
-        [sys.executable, "-m", "mgaxos_trajectory.campaigns.cycle_profile", "--seconds", "1",
+        [sys.executable, "-m", "mgaxos_campaigns.ros.cycle_profile", "--seconds", "1",
          "--rate-hz", "200", "--domain-id", domain, "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

@@ -34,11 +34,11 @@ from conftest import paper_model
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mgaxos_campaigns.circle import CircularMove
 from mgaxos_kinematics import so3
 from mgaxos_kinematics.tasks import TaskTargets
 from mgaxos_servo_sim.servo import MAX_DURATION, ServoConfig, ServoSimulator
 from mgaxos_trajectory import primitives as prim
-from mgaxos_trajectory.campaigns.circle import CircularMove
 from mgaxos_trajectory.primitives import TrajectoryError
 from mgaxos_trajectory.rhythm import ScapulohumeralRhythm
 from mgaxos_trajectory.scenario import ScenarioError, load_scenario, parse_scenario

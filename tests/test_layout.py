@@ -34,17 +34,6 @@ ROS_PACKAGES = frozenset({
 #: The one module every node imports its helpers from.
 NODE_TOOLS = "mgaxos_kinematics.ros.node_tools"
 
-#: (importer, ROS adapter module) pairs where rclpy-free code starts a ROS adapter at run time,
-#: and why. Each import must stay inside a function, so that importing the module needs no ROS.
-RUN_TIME_ROS_IMPORTS = {
-    ("mgaxos_trajectory/campaigns/nodes.py", "mgaxos_trajectory.ros.campaign_rig"): (
-        "the node campaign's CLI drives real nodes through its rclpy rig only when it runs; "
-        "its cases, measures and report stay importable and tested without ROS"),
-    ("mgaxos_trajectory/campaigns/cycle_profile.py", "mgaxos_trajectory.ros.cycle_rig"): (
-        "the cycle profile's CLI runs the tpik node in process through its rclpy rig only "
-        "when it runs; its timer, deadline loop and report stay tested without ROS"),
-}
-
 ROS_INIT = ('"""ROS 2 adapters of this package: the only modules that import rclpy or ROS '
             'message packages."""\n')
 
@@ -148,7 +137,7 @@ def test_every_node_imports_node_tools(rel):
 def test_outside_ros_imports_only_the_rclpy_free_ros_modules(rel):
     """(d) code outside ``ros/`` imports no ROS adapter."""
     bad = [f"{rel}:{line}: {text}" for line, module, text in _imports(rel)
-           if _is_ros_module(module) and (rel, module) not in RUN_TIME_ROS_IMPORTS]
+           if _is_ros_module(module)]
     assert not bad, "module outside ros/ imports a ROS adapter:\n" + "\n".join(bad)
 
 
@@ -176,13 +165,3 @@ def test_source_files_stay_readable(rel):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
             and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES]
     assert not long, f"functions over {MAX_FUNCTION_LINES} lines:\n" + "\n".join(long)
-
-
-@pytest.mark.parametrize("rel, module", sorted(RUN_TIME_ROS_IMPORTS))
-def test_run_time_ros_imports_stay_inside_functions(rel, module):
-    """An allowed run-time import of a ROS adapter is inside a function, never at module level."""
-    top = ast.parse(FILES[rel].read_text()).body
-    top_lines = {n.lineno for n in top if isinstance(n, (ast.Import, ast.ImportFrom))}
-    found = [line for line, m, _ in _imports(rel) if m == module]
-    assert found, f"{rel} no longer imports {module}: delete it from RUN_TIME_ROS_IMPORTS"
-    assert not top_lines.intersection(found), f"{rel}: {module} imported at module level"

@@ -1,4 +1,4 @@
-"""Unit tests of the node campaign's pure helpers (mgaxos_trajectory.campaigns.node_*; no ROS
+"""Unit tests of the node campaign's pure helpers (mgaxos_campaigns.node_*; no ROS
 needed), and a smoke run of the campaign itself where ROS 2 Jazzy and the built packages are
 available."""
 
@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mgaxos_campaigns import node_cases, node_measure, node_report
+from mgaxos_campaigns.ros import node_campaign
 from mgaxos_kinematics.control import (
     CommandRejected,
     build_tpik_settings,
@@ -24,7 +26,6 @@ from mgaxos_kinematics.control import (
 )
 from mgaxos_kinematics.limits import JointLimits
 from mgaxos_kinematics.node_params import ParameterError, merge_parameters
-from mgaxos_trajectory.campaigns import node_cases, node_measure, node_report, nodes
 
 # command_to_targets' norm of a 1e300 vector overflows to inf (and is then rejected, as it must)
 pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
@@ -348,9 +349,9 @@ def test_write_report(tmp_path):
 
 def test_main_rejects_bad_arguments(tmp_path):
     with pytest.raises(SystemExit):
-        nodes.main(["--out", str(tmp_path), "--duration", "0"])
+        node_campaign.main(["--out", str(tmp_path), "--duration", "0"])
     with pytest.raises(SystemExit):
-        nodes.main(["--out", str(tmp_path), "--cycles", "0"])
+        node_campaign.main(["--out", str(tmp_path), "--cycles", "0"])
 
 
 # ============================================================================ smoke (ROS)
@@ -378,7 +379,7 @@ def test_smoke_run_under_ros(tmp_path):
     env = {**os.environ, "ROS_DOMAIN_ID": os.environ.get("MGAXOS_CAMPAIGN_DOMAIN_ID", "83")}
     t0 = time.monotonic()
     proc = subprocess.run(
-        [sys.executable, "-m", "mgaxos_trajectory.campaigns.nodes", "--out", str(tmp_path),
+        [sys.executable, "-m", "mgaxos_campaigns.ros.node_campaign", "--out", str(tmp_path),
          "--duration", "8", "--cycles", "1", "--domain-id", env["ROS_DOMAIN_ID"]],
         env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

@@ -1,4 +1,4 @@
-"""The pure helpers of the two-host probe (mgaxos_trajectory.ros.two_hosts) and the tagged commands
+"""The pure helpers of the two-host probe (mgaxos_campaigns.ros.two_hosts) and the tagged commands
 of docs/two_machines.md that the two-host test runs, without ROS."""
 
 import os
@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from mgaxos_trajectory.campaigns.node_cases import blank_command, valid_command
-from mgaxos_trajectory.ros import two_hosts
+from mgaxos_campaigns.node_cases import blank_command, valid_command
+from mgaxos_campaigns.ros import two_hosts
 
 ROOT = Path(__file__).resolve().parents[1]
 NETNS = ROOT / "scripts" / "netns_hosts.sh"

@@ -4,9 +4,9 @@
   <name>mgaxos_trajectory</name>
   <version>0.1.0</version>
   <description>
-    Task-space trajectory generator and hand-controller teleoperation of the MGA Exoskeleton
-    (command computer side), the paper's simulation scenarios (mgaxos-sim, mgaxos-campaign), the
-    launch files of the whole system and the configuration YAML.
+    Task-space trajectory generator, hand-controller teleoperation and operator console of the
+    MGA Exoskeleton (command computer side), the paper's simulation scenarios in one process
+    (mgaxos-sim), the launch files of the whole system and the configuration YAML.
   </description>
   <maintainer email="maintainers@mgaxos.invalid">MGAXOS maintainers</maintainer>
   <license>Apache-2.0</license>

@@ -87,7 +87,6 @@ setup(
             'teleop_node = mgaxos_trajectory._entry:teleop_main',
             'console_node = mgaxos_trajectory.ros.console_node:main',
             'mgaxos-sim = mgaxos_trajectory.sim.simulate:main',
-            'mgaxos-campaign = mgaxos_trajectory.campaigns.library:main',
         ],
     },
 )

@@ -1,7 +1,7 @@
 """launch_testing: the tpik node under a 1 kHz stream of malformed and hostile task commands.
 
 The fast version of issue 6's hostile-input campaign (the long one is
-``python3 -m mgaxos_trajectory.campaigns.nodes``). The test process plays the servo (it
+``python3 -m mgaxos_campaigns.ros.node_campaign``). The test process plays the servo (it
 integrates the velocity commands and publishes /joint_states at 100 Hz) and publishes, at
 ~1 kHz for 3 s, malformed commands (NaN and inf fields, active or not, non-unit, zero and NaN
 quaternions, targets and rates far out of bounds, joint-1 targets past the stops, wrong frame

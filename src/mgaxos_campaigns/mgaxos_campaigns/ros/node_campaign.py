@@ -1,6 +1,6 @@
 """Node-level reliability campaign (issue 6): hostile input, faults, latency and rate.
 
-    python3 -m mgaxos_trajectory.campaigns.nodes --out DIR [--duration S] [--cycles N]
+    python3 -m mgaxos_campaigns.ros.node_campaign --out DIR [--duration S] [--cycles N]
         [--domain-id 82] [--seed 0]
 
 Run it under ROS 2 Jazzy after ``colcon build`` and ``source install/setup.bash``. It starts
@@ -62,7 +62,7 @@ Both clocks are this host's system clock (MessageInfo timestamps of rmw_cycloned
 an rclpy executor, each message cost the campaign ~0.3 ms of Python (a wait-set rebuild), the
 recorder took ~75 % of a core and starved the nodes it measured (2-core host). Its
 subscriptions live on a node that is never spun; a thread takes what queued every 2 ms
-(:mod:`mgaxos_trajectory.ros.campaign_rig`). Each rate case reports the CPU of tpik,
+(:mod:`mgaxos_campaigns.ros.campaign_rig`). Each rate case reports the CPU of tpik,
 servo_sim and the campaign process over its window. The
 wait for the tick is uniform in [0, 1/rate] (random pauses between samples decorrelate the
 phase), so the median is about half a period plus transport.
@@ -70,7 +70,7 @@ phase), so the median is about half a period plus transport.
 The pure helpers (statistics, rates, latency matching: ``node_measure``; hostile commands and
 bad parameter sets: ``node_cases``; the report: ``node_report``) need neither rclpy nor a ROS
 installation and are unit-tested in tests/test_node_campaign.py. The campaign's rclpy node is
-:mod:`mgaxos_trajectory.ros.campaign_rig`, imported only when the campaign runs.
+:mod:`mgaxos_campaigns.ros.campaign_rig`, imported only when the campaign runs.
 """
 
 from __future__ import annotations
@@ -87,10 +87,10 @@ from typing import Any
 
 import numpy as np
 
-from . import node_faults, node_phases
-from .node_phases import _Campaign
-from .node_processes import _loopback_environment
-from .node_report import _has_numba, render_markdown, write_report
+from .. import node_faults, node_phases
+from ..node_phases import _Campaign
+from ..node_processes import _loopback_environment
+from ..node_report import _has_numba, render_markdown, write_report
 
 __all__ = ["main", "run"]
 
@@ -104,7 +104,7 @@ def run(out_dir: Path, duration: float, cycles: int, domain_id: int, seed: int) 
     t_wall = time.monotonic()
     load_start = os.getloadavg()
     out_dir.mkdir(parents=True, exist_ok=True)
-    from ..ros.campaign_rig import _Rig  # rclpy: only when the campaign runs
+    from .campaign_rig import _Rig  # rclpy: only when the campaign runs
 
     rig = _Rig(out_dir, env, seed)
     camp = _Campaign(rig, duration, cycles)
@@ -192,7 +192,7 @@ def _report(camp: _Campaign, duration, domain_id, seed, wall, exit_codes, error,
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python3 -m mgaxos_trajectory.campaigns.nodes",
+        prog="python3 -m mgaxos_campaigns.ros.node_campaign",
         description="Node-level reliability campaign under ROS 2 (loopback DDS only).")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--duration", type=float, default=90.0,

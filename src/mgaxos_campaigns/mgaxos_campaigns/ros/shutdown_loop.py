@@ -1,6 +1,6 @@
 """Start, flood, signal: does every node exit 0 when a signal lands while it takes messages?
 
-    python3 -m mgaxos_trajectory.ros.shutdown_loop [--cycles 200] [--nodes tpik,servo_sim,...]
+    python3 -m mgaxos_campaigns.ros.shutdown_loop [--cycles 200] [--nodes tpik,servo_sim,...]
         [--signal INT|TERM|both] [--rate 2000] [--domain-id 86] [--out DIR] [--seed 0]
 
 Run it under ROS 2 Jazzy after ``colcon build`` and ``source install/setup.bash``. For each
@@ -31,7 +31,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mgaxos_trajectory.campaigns.node_processes import _config_dir, _loopback_environment, _Proc
+from mgaxos_campaigns.node_processes import _config_dir, _loopback_environment, _Proc
 
 #: node -> (package, executable, parameter file in config/)
 NODES = {
@@ -198,7 +198,7 @@ def run_cycles(flooder: _Flooder, node: str, cycles: int, signals: list[int], ou
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python3 -m mgaxos_trajectory.ros.shutdown_loop",
+    parser = argparse.ArgumentParser(prog="python3 -m mgaxos_campaigns.ros.shutdown_loop",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--cycles", type=int, default=200, help="cycles per node (200)")
     parser.add_argument("--nodes", default=",".join(NODES),

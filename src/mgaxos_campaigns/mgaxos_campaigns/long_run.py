@@ -1,6 +1,6 @@
 """The long run of the library campaign: one long-lived solver, servo and random command schedule
 in the runner's loop (sample -> step -> command -> advance) with O(1) memory; measures held-task
-drift, RSS and the step time per window (see :mod:`mgaxos_trajectory.campaigns.library`)."""
+drift, RSS and the step time per window (see :mod:`mgaxos_campaigns.library`)."""
 
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ from mgaxos_kinematics import so3
 from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
 from mgaxos_kinematics.tpik import TpikConfig, TpikSolver
 from mgaxos_servo_sim.servo import ServoConfig, ServoSimulator
+from mgaxos_trajectory import primitives as prim
+from mgaxos_trajectory.rhythm import ScapulohumeralRhythm
 
-from .. import primitives as prim
-from ..rhythm import ScapulohumeralRhythm
 from .circle import CircularMove
 from .common import (
     BOUND_SETS,

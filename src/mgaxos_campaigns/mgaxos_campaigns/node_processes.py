@@ -12,7 +12,7 @@ from pathlib import Path
 
 def _loopback_environment(domain_id: int) -> dict[str, str]:
     """The scripts/env.sh environment for ``domain_id``; RuntimeError without the profile."""
-    from .. import goal_logic
+    from mgaxos_trajectory import goal_logic
 
     for d in goal_logic.default_config_dirs():
         try:
@@ -25,7 +25,7 @@ def _loopback_environment(domain_id: int) -> dict[str, str]:
 
 
 def _config_dir() -> Path:
-    from .. import goal_logic
+    from mgaxos_trajectory import goal_logic
 
     for d in goal_logic.default_config_dirs():
         if (Path(d) / "tpik.yaml").is_file():

@@ -1,11 +1,11 @@
 """Where the tpik node's control cycle spends its time under ROS 2 (issue 12).
 
-    python3 -m mgaxos_trajectory.campaigns.cycle_profile [--seconds 8] [--rate-hz 1000]
+    python3 -m mgaxos_campaigns.ros.cycle_profile [--seconds 8] [--rate-hz 1000]
         [--domain-id 84] [--out DIR]
 
 Run it under ROS 2 Jazzy after ``colcon build`` and ``source install/setup.bash``, on a host
 with nothing else running. DDS stays on loopback as in the node campaign
-(:mod:`.nodes`), in a domain of its own. Five measurements, one after the other, each for
+(:mod:`.node_campaign`), in a domain of its own. Five measurements, one after the other, each for
 ``--seconds`` at ``--rate-hz``:
 
 ==============================  ==============================================================
@@ -53,9 +53,9 @@ from typing import Any
 
 import numpy as np
 
-from .cycle_parts import deadline_loop, late_periods, measurement, render
-from .node_processes import _config_dir, _loopback_environment, _Proc
-from .node_report import _has_numba, _jsonable
+from ..cycle_parts import deadline_loop, late_periods, measurement, render
+from ..node_processes import _config_dir, _loopback_environment, _Proc
+from ..node_report import _has_numba, _jsonable
 
 __all__ = ["main", "run"]
 
@@ -76,7 +76,7 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
     os.environ.pop("ROS_STATIC_PEERS", None)
     from ament_index_python.packages import get_package_prefix
 
-    from ..ros import cycle_rig  # rclpy: only when the profile runs
+    from . import cycle_rig  # rclpy: only when the profile runs
 
     config = _config_dir()
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -145,7 +145,7 @@ def run(seconds: float, rate_hz: float, domain_id: int, log_dir: Path) -> dict[s
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python3 -m mgaxos_trajectory.campaigns.cycle_profile",
+        prog="python3 -m mgaxos_campaigns.ros.cycle_profile",
         description="Where the tpik node's control cycle spends its time (loopback DDS only).")
     parser.add_argument("--seconds", type=float, default=8.0,
                         help="length of each measurement [s] (default 8)")
@@ -157,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stream", type=float, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.stream is not None:  # the command stream child process
-        from ..ros import cycle_rig
+        from . import cycle_rig
 
         return cycle_rig.stream(args.stream)
     if not (args.seconds > 0 and 0 < args.rate_hz <= 2000):

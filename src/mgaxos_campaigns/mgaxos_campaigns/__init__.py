@@ -1,6 +1,12 @@
-"""The reliability and safety campaigns (issue 6): the library stack and the ROS 2 nodes.
+"""The proving ground of MGAXOS: reliability and safety campaigns, the cycle profile, and the
+rigs and harnesses that drive the real nodes (issues 6, 11, 12, 27).
 
-**Library campaign** (``mgaxos-campaign``, or ``python -m mgaxos_trajectory.campaigns.library``;
+Nothing of the product (mgaxos_kinematics, mgaxos_servo_sim, mgaxos_trajectory) imports this
+package; it imports them. As in the other packages, the modules at the top are plain Python
+(no rclpy, tested in tests/ without ROS) and ``ros/`` holds everything that imports rclpy or a
+message package, the command lines that drive a rig included.
+
+**Library campaign** (``mgaxos-campaign``, or ``python -m mgaxos_campaigns.library``;
 no ROS needed). Deterministic given ``--seed``: 10,000 random straight-line and circular handle
 trajectories through the embedded runner (trajectory -> TPIK -> servo simulator), a simulated
 hour of random commands in one long-lived loop, and 5,000 generator-fuzzing cases
@@ -21,7 +27,7 @@ Writes ``campaign.json`` and ``campaign.md``.
 * :mod:`.report` -- ``campaign.json`` and ``campaign.md``;
 * :mod:`.library` -- the command line (``main``, ``--replay``).
 
-**Node campaign** (``python3 -m mgaxos_trajectory.campaigns.nodes --out DIR``, under ROS 2
+**Node campaign** (``python3 -m mgaxos_campaigns.ros.node_campaign --out DIR``, under ROS 2
 Jazzy after ``colcon build``): starts the installed ``tpik``, ``servo_sim`` and
 ``trajectory_generator`` nodes on loopback DDS, and measures the achieved control rate and the
 command-in -> velocity-out latency at 100 Hz and 1 kHz, the ``tpik/stop`` service during motion,
@@ -35,7 +41,15 @@ and ``node_campaign.md``.
 * :mod:`.node_phases` -- the campaign's state and its timed phases (rate, latency, stop);
 * :mod:`.node_faults` -- the fault phases (hostile stream, parameters, kills, probes);
 * :mod:`.node_report` -- the report;
-* :mod:`.nodes` -- the command line and the order of the phases;
-* :mod:`mgaxos_trajectory.ros.campaign_rig` -- the campaign's rclpy node (the only part that
-  imports rclpy and the message packages).
+* :mod:`.ros.node_campaign` -- the command line and the order of the phases;
+* :mod:`.ros.campaign_rig` -- the campaign's rclpy node.
+
+**Cycle profile** (``python3 -m mgaxos_campaigns.ros.cycle_profile``, under ROS 2): where the
+tpik node's 1 kHz cycle spends its time. :mod:`.cycle_parts` -- its timers, deadline loop and
+report (no ROS); :mod:`.ros.cycle_profile` -- the command line; :mod:`.ros.cycle_rig` -- its
+rclpy side.
+
+**Harnesses** of the launch tests in ``src/mgaxos_campaigns/test/``, also run by hand:
+:mod:`.ros.two_hosts` (the two-host test's probe) and :mod:`.ros.shutdown_loop` (start, flood,
+signal every node; ``python3 -m mgaxos_campaigns.ros.shutdown_loop``).
 """

@@ -67,11 +67,11 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
+from mgaxos_campaigns.node_cases import NOT_SET, bad_parameter_requests  # noqa: E402
 from mgaxos_kinematics.dh import LinkLengths  # noqa: E402
 from mgaxos_kinematics.limits import JointLimits  # noqa: E402
 from mgaxos_kinematics.model import ExoskeletonModel  # noqa: E402
 from mgaxos_msgs.msg import TaskCommand, TpikStatus  # noqa: E402
-from mgaxos_trajectory.campaigns.node_cases import NOT_SET, bad_parameter_requests  # noqa: E402
 
 CONFIG = Path(get_package_share_directory("mgaxos_trajectory")) / "config"
 LIMITS = JointLimits()

@@ -1,7 +1,7 @@
 """The node campaign's state and its timed phases: achieved rate, command-in -> velocity-out
 latency, and the ``tpik/stop`` service during motion. Each phase appends a case (name, tried,
 count, violations, figures) to the campaign. No rclpy: the rig (the campaign's rclpy node,
-:mod:`mgaxos_trajectory.ros.campaign_rig`) is passed in."""
+:mod:`mgaxos_campaigns.ros.campaign_rig`) is passed in."""
 
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ class _Campaign:
     rate [Hz]) and set-up helpers. The phases are functions of it (here and in
     :mod:`.node_faults`); each appends a case dict (name, tried, count, violations, figures).
 
-    ``rig`` is the campaign's rclpy node, :class:`mgaxos_trajectory.ros.campaign_rig._Rig`
+    ``rig`` is the campaign's rclpy node, :class:`mgaxos_campaigns.ros.campaign_rig._Rig`
     (typed Any here: this module does not import ROS).
     """
 
@@ -172,7 +172,7 @@ def rate(camp: _Campaign, label: str, nominal: float, seconds: float, servo_rate
 
 def latency(camp: _Campaign, label: str, nominal: float, seconds: float):
     """Command-in -> velocity-out latency [ms] at TPIK rate ``nominal`` [Hz] for ``seconds`` [s]
-    (the method of :mod:`.nodes`); returns the e2e and in-node figures."""
+    (the method of :mod:`.ros.node_campaign`); returns the e2e and in-node figures."""
     rig = camp.rig
     period = 1.0 / nominal
     t_start = time.monotonic()

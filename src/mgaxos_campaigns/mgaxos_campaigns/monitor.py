@@ -1,6 +1,6 @@
 """Streaming per-step safety checks of the library campaign (:class:`SafetyMonitor`).
 
-The library campaign (:mod:`mgaxos_trajectory.campaigns.library`) copies the definitions
+The library campaign (:mod:`mgaxos_campaigns.library`) copies the definitions
 below into its JSON (``meta.definitions``).
 
 Definitions (per control step k of a run; dt = 0.01 s; angles rad, lengths m, base frame 0):

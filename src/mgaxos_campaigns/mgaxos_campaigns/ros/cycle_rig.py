@@ -1,4 +1,4 @@
-"""The rclpy side of the cycle profile (:mod:`mgaxos_trajectory.campaigns.cycle_profile`): the
+"""The rclpy side of the cycle profile (:mod:`mgaxos_campaigns.ros.cycle_profile`): the
 executor floor, the tpik node run in this process with its parts timed, and the command
 stream its child process publishes. Imported only when the profile runs."""
 
@@ -22,9 +22,9 @@ from mgaxos_kinematics.ros import tpik_node
 from mgaxos_kinematics.ros.node_tools import SPIN_POLL_PERIOD, spin_step
 from mgaxos_msgs.msg import TaskCommand
 
-from ..campaigns.cycle_parts import PartTimer, late_periods, measurement
-from ..campaigns.node_cases import _circle, _paper_model, valid_command
-from ..campaigns.node_processes import _cpu_seconds, _Proc
+from ..cycle_parts import PartTimer, late_periods, measurement
+from ..node_cases import _circle, _paper_model, valid_command
+from ..node_processes import _cpu_seconds, _Proc
 
 #: Longest wait for the tpik node to track the stream before the measurement [s].
 TRACKING_TIMEOUT = 30.0

@@ -15,9 +15,9 @@ from mgaxos_kinematics import so3
 from mgaxos_kinematics.ik import IkResult, solve_ik
 from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.tasks import TASK_NAMES, TaskTargets
+from mgaxos_trajectory import primitives as prim
+from mgaxos_trajectory.scenario import StartState, parse_scenario
 
-from .. import primitives as prim
-from ..scenario import StartState, parse_scenario
 from .circle import CircularMove
 from .common import (
     _CACHE,

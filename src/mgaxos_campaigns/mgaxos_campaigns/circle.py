@@ -6,7 +6,12 @@ import math
 
 import numpy as np
 
-from ..primitives import MAX_POSITION, TrajectoryError, _finite_scalar, _finite_vector
+from mgaxos_trajectory.primitives import (
+    MAX_POSITION,
+    TrajectoryError,
+    _finite_scalar,
+    _finite_vector,
+)
 
 
 class CircularMove:

@@ -1,8 +1,8 @@
 """The eyes and hands of the two-host test (issue 11) on one host: a probe process.
 
-    python3 -m mgaxos_trajectory.ros.two_hosts probe --name cmd_probe
+    python3 -m mgaxos_campaigns.ros.two_hosts probe --name cmd_probe
 
-Started by src/mgaxos_trajectory/test/test_two_hosts.py inside one of the test's network
+Started by src/mgaxos_campaigns/test/test_two_hosts.py inside one of the test's network
 namespaces (``ip netns exec mgaxos_cmd ...``) or, for the loopback reference, in this host's
 own namespace; its DDS environment comes from the caller (a two-machine profile pinned to the
 namespace's veth, or the loopback profile). It runs one rclpy node (``--name``) that records
@@ -51,20 +51,20 @@ from typing import Any
 
 import numpy as np
 
-from mgaxos_kinematics.dh import READY_POSE
-from mgaxos_trajectory.campaigns.node_cases import (
+from mgaxos_campaigns.node_cases import (
     _circle,
     _paper_model,
     hold_command,
     set_stamp,
     valid_command,
 )
-from mgaxos_trajectory.campaigns.node_measure import (
+from mgaxos_campaigns.node_measure import (
     VelocityRecord,
     measure_latency,
     rate_from_stamps,
     summarize,
 )
+from mgaxos_kinematics.dh import READY_POSE
 
 __all__ = ["COMMAND_FIELDS", "Probe", "command_fields", "main", "match_request",
            "stamp_offset_ns"]
@@ -374,7 +374,7 @@ def _serve(probe: Probe, inp, out) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python3 -m mgaxos_trajectory.ros.two_hosts",
+    ap = argparse.ArgumentParser(prog="python3 -m mgaxos_campaigns.ros.two_hosts",
                                  description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("probe", help="record and act on one host; requests on stdin")

@@ -1,8 +1,8 @@
 """Reliability and safety campaign of the library stack (issue 6, "Library level").
 
-    python -m mgaxos_trajectory.campaigns.library [--trajectories N] [--long-run-seconds S]
+    python -m mgaxos_campaigns.library [--trajectories N] [--long-run-seconds S]
         [--seed K] [--out DIR] [--quick] [--jobs J] [--fuzz-cases F] [--quiet]
-    python -m mgaxos_trajectory.campaigns.library --seed K --replay INDEX [--dump-yaml PATH]
+    python -m mgaxos_campaigns.library --seed K --replay INDEX [--dump-yaml PATH]
 
 Three parts, all deterministic given ``--seed`` (wall times aside):
 
@@ -46,7 +46,7 @@ Writes ``DIR/campaign.json`` and ``DIR/campaign.md``. Exit status 0 when nothing
 this module's :func:`main`.
 
 The definitions of the violations (per control step) are in the docstring of
-:mod:`mgaxos_trajectory.campaigns.monitor`; the parts live in ``cases`` (case generation),
+:mod:`mgaxos_campaigns.monitor`; the parts live in ``cases`` (case generation),
 ``trajectories`` (running and aggregating the cases), ``long_run``, ``fuzz`` and ``report``.
 """
 
@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
             "seed": args.seed, "jobs": jobs, "python": f"Python {platform.python_version()}",
             "numpy": np.__version__, "compiled": bool(_compiled.AVAILABLE),
             "platform": platform.platform(), "cpus": os.cpu_count(),
-            "command": "python -m mgaxos_trajectory.campaigns.library " + " ".join(
+            "command": "python -m mgaxos_campaigns.library " + " ".join(
                 argv if argv is not None else sys.argv[1:]),
             "definitions": (monitor.__doc__.split("Definitions", 1)[1].strip()
                             if monitor.__doc__ else ""),

@@ -34,9 +34,9 @@ from mgaxos_kinematics.limits import JointLimits
 from mgaxos_kinematics.ros.node_tools import take_pending
 from mgaxos_msgs.msg import TaskCommand, TpikStatus
 
-from ..campaigns.node_cases import NOT_SET, _paper_model, hold_command, valid_command
-from ..campaigns.node_measure import VelocityRecord, velocity_problem
-from ..campaigns.node_processes import _config_dir, _Proc
+from ..node_cases import NOT_SET, _paper_model, hold_command, valid_command
+from ..node_measure import VelocityRecord, velocity_problem
+from ..node_processes import _config_dir, _Proc
 
 #: Queue depth of the polled recorders (1 s of a 1 kHz topic); how often they are polled [s].
 RECORDER_DEPTH = 1000

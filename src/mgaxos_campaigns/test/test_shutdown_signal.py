@@ -1,6 +1,6 @@
 """Every node exits 0 on SIGINT and SIGTERM while its inputs flood (the fast shutdown loop).
 
-The long version is ``python3 -m mgaxos_trajectory.ros.shutdown_loop`` (200 cycles per node). Here
+The long version is ``python3 -m mgaxos_campaigns.ros.shutdown_loop`` (200 cycles per node). Here
 each node is started, flooded at 2 kHz per input topic and signalled a few times; every exit
 code must be 0, and the tpik node's last velocity command must be all zeros. Before the fix
 in ``node_tools.run_node`` (the handler raised KeyboardInterrupt, which could land inside
@@ -22,7 +22,7 @@ DDS_ENV = use_loopback_dds(Path(__file__).resolve().parents[3] / "config", 78)
 pytest.importorskip("rclpy", reason="rclpy not importable: ROS 2 Jazzy not sourced")
 pytest.importorskip("mgaxos_msgs.msg", reason="mgaxos_msgs not built")
 
-from mgaxos_trajectory.ros import shutdown_loop  # noqa: E402
+from mgaxos_campaigns.ros import shutdown_loop  # noqa: E402
 
 CYCLES = 4  # per node: two SIGINT, two SIGTERM
 

@@ -5,7 +5,7 @@ mgaxos_ctl: one veth pair, 10.213.57.1/30 and .2/30, only the link route, no def
 nothing else reachable). The control and command computers run the launch commands of
 docs/two_machines.md, read from that file and run as written (with IFACE, PEERS and
 ROS_DOMAIN_ID set per host): Cyclone DDS pinned to the veth, unicast peers, multicast off.
-One probe process per host (mgaxos_trajectory.ros.two_hosts) records what reaches it and publishes
+One probe process per host (mgaxos_campaigns.ros.two_hosts) records what reaches it and publishes
 test commands; the same system on loopback (today's profile, this host's namespace) runs beside
 it as the one-host reference. This test process itself starts no DDS.
 
@@ -157,10 +157,10 @@ class Proc:
 
 
 class Probe(Proc):
-    """A mgaxos_trajectory.ros.two_hosts probe: one JSON request per line, one reply per line."""
+    """A mgaxos_campaigns.ros.two_hosts probe: one JSON request per line, one reply per line."""
 
     def __init__(self, name, env, log_dir, netns=None):
-        super().__init__(name, [sys.executable, "-m", "mgaxos_trajectory.ros.two_hosts", "probe",
+        super().__init__(name, [sys.executable, "-m", "mgaxos_campaigns.ros.two_hosts", "probe",
                                 "--name", name], env, log_dir, netns, pipes=True)
         self.replies: queue.Queue = queue.Queue()
         self._id = 0

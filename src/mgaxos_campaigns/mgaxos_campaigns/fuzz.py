@@ -16,12 +16,12 @@ import numpy as np
 
 from mgaxos_kinematics import so3
 from mgaxos_kinematics.tasks import TaskTargets
+from mgaxos_trajectory import primitives as prim
+from mgaxos_trajectory.primitives import TrajectoryError
+from mgaxos_trajectory.rhythm import ScapulohumeralRhythm
+from mgaxos_trajectory.scenario import ScenarioError, load_scenario, parse_scenario
+from mgaxos_trajectory.sim.simulate import find_config_dir
 
-from .. import primitives as prim
-from ..primitives import TrajectoryError
-from ..rhythm import ScapulohumeralRhythm
-from ..scenario import ScenarioError, load_scenario, parse_scenario
-from ..sim.simulate import find_config_dir
 from .circle import CircularMove
 from .common import _MAX_RECORDS, FUZZ_KINDS, _loguniform, _model, _random_configuration, _unit
 

@@ -15,8 +15,8 @@ import numpy as np
 from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.singularity import DEFAULT_TOLERANCE, classify_singularities
 from mgaxos_kinematics.tasks import TASK_NAMES
+from mgaxos_trajectory.sim.runner import RunLog, run_scenario
 
-from ..sim.runner import RunLog, run_scenario
 from .cases import CaseSpec, _prepare, make_case
 from .common import (
     _MAX_RECORDS,
@@ -83,7 +83,7 @@ def _diagnose(log: RunLog, k: int) -> str:
 
 
 def replay_command(seed: int, index: int) -> str:
-    return f"python -m mgaxos_trajectory.campaigns.library --seed {seed} --replay {index}"
+    return f"python -m mgaxos_campaigns.library --seed {seed} --replay {index}"
 
 
 def run_case(spec: CaseSpec, model: ExoskeletonModel | None = None,
