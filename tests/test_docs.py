@@ -109,3 +109,37 @@ def test_scenario_b_tables_in_the_docs_are_a_run_s(tmp_path):
     assert comparison in DOCS["scenario-b.md"]
     assert comparison in README
     assert markdown_table(*readings_table(s)) in DOCS["scenario-b.md"]
+
+
+def _console_scripts() -> dict[str, set[str]]:
+    """package -> the console scripts its setup.py declares."""
+    out = {}
+    for setup in (ROOT / "src").glob("*/setup.py"):
+        out[setup.parent.name] = set(re.findall(r"'([\w-]+) = [\w.]+:\w+'", setup.read_text()))
+    return out
+
+
+def test_commands_name_modules_scripts_and_launch_files_that_exist():
+    """Every ``python -m mgaxos_...``, ``.venv/bin/<script>``, ``ros2 run`` and ``ros2 launch``
+    of this project in the README and docs/ names something that is there, so the moves of
+    modules between packages (issue 27) cannot leave a command behind."""
+    import importlib.util
+
+    text = README + "".join(DOCS.values())
+    scripts = _console_scripts()
+    modules = set(re.findall(r"python3? -m (mgaxos_\w+(?:\.\w+)*)", text))
+    assert {"mgaxos_campaigns.ros.node_campaign", "mgaxos_campaigns.ros.cycle_profile",
+            "mgaxos_kinematics.dds"} <= modules
+    for module in sorted(modules):
+        try:
+            spec = importlib.util.find_spec(module)
+        except ModuleNotFoundError:  # a parent package is missing
+            spec = None
+        assert spec is not None and spec.origin, f"a command runs {module}, which does not exist"
+        assert 'if __name__ == "__main__":' in Path(spec.origin).read_text(), module
+    for script in sorted(set(re.findall(r"\.venv/bin/([\w-]+)", text)) - {"python"}):
+        assert any(script in s for s in scripts.values()), script
+    for package, exe in sorted(set(re.findall(r"ros2 run (mgaxos_\w+) ([\w-]+)", text))):
+        assert exe in scripts[package], (package, exe)
+    for package, launch in sorted(set(re.findall(r"ros2 launch (mgaxos_\w+) ([\w.]+)", text))):
+        assert (ROOT / "src" / package / "launch" / launch).is_file(), (package, launch)
