@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -158,7 +159,7 @@ def test_cuff_force_swinging_the_elbow_moves_the_sew_task(model):
 
 def test_observer_integrates_and_controller_reacts_only_when_short():
     obs = PassivityObserver(3, capacity=0.2, max_factor=10.0, rise=0.03, recovery=1.0,
-                            margin=0.0)
+                            margin=-0.01, memory=2.0, window=1e9)  # no leak: exact sums
     dt = 0.01
     for _ in range(10):  # 1 W in at port 0: banked, capped at 0.2 J by the observer
         assert obs.update(np.array([1.0, 0.0, 0.0]), dt, True) == 1.0
@@ -166,24 +167,44 @@ def test_observer_integrates_and_controller_reacts_only_when_short():
     for _ in range(30):
         obs.update(np.array([1.0, 0.0, 0.0]), dt, True)
     assert obs.energy[0] == pytest.approx(0.2) and obs.total_energy[0] == pytest.approx(0.4)
-    # losing energy while banked: no action
-    for _ in range(10):
+    # losing energy while banked, and down to the (negative) margin: no action
+    for _ in range(20):
         assert obs.update(np.array([-1.0, 0.0, 0.0]), dt, True) == 1.0
-    # the bank gone and still losing: the factor grows by e every `rise`
-    for _ in range(11):
-        obs.update(np.array([-1.0, 0.0, 0.0]), dt, True)
-    assert obs.energy[0] < 0.0
-    grown = obs.factor
-    assert grown > 1.0
+    assert obs.energy[0] == pytest.approx(0.0, abs=1e-9)
+    assert obs.update(np.array([-0.5, 0.0, 0.0]), dt, True) == 1.0  # -0.005 J: within it
+    # below the margin and still losing: the factor grows by e every `rise`
     obs.update(np.array([-1.0, 0.0, 0.0]), dt, True)
-    assert obs.factor == pytest.approx(min(grown * np.exp(dt / 0.03), 10.0))
+    grown = obs.factor
+    assert grown == pytest.approx(np.exp(dt / 0.03))
     for _ in range(500):
         obs.update(np.array([-1.0, 0.0, 0.0]), dt, True)
     assert obs.factor == 10.0  # capped
-    for _ in range(300):  # no longer losing: relaxes toward 1, time constant `recovery`
+    # no longer losing: down to a floor of FLOOR_KEPT of it, which fades with `memory`
+    seen = [obs.update(np.zeros(3), dt, True) for _ in range(300)]
+    assert all(b <= a for a, b in itertools.pairwise(seen))
+    assert seen[-1] > 1.0 + (0.7 * 10.0 - 1.0) * np.exp(-3.0 / 2.0) - 1e-9
+    for _ in range(3000):
         obs.update(np.zeros(3), dt, True)
-    assert obs.factor == pytest.approx(1.0 + 9.0 * np.exp(-3.0), rel=1e-9)
+    assert obs.factor == pytest.approx(1.0, abs=1e-3)
     assert obs.update(np.array([-5.0, 0.0, 0.0]), dt, False) == 1.0  # disabled
+
+
+def test_observer_energy_is_a_window_and_noise_does_not_trigger_it():
+    """The observer's energy leaks with the time constant ``window``: a step of energy decays
+    as exp(-t / window), and a noisy power random-walk stays bounded (a plain integral's
+    grows like sqrt(t) and crosses any margin), while the total energy is the plain sum."""
+    obs = PassivityObserver(1, capacity=1.0, max_factor=10.0, rise=0.015, recovery=1.0,
+                            margin=-0.01, window=1.0)
+    dt = 0.01
+    obs.update(np.array([10.0]), dt, True)  # 0.1 J
+    for _ in range(100):
+        obs.update(np.array([0.0]), dt, True)
+    assert obs.energy[0] == pytest.approx(0.1 * np.exp(-1.0), rel=1e-9)
+    assert obs.total_energy[0] == pytest.approx(0.1)
+    rng = np.random.default_rng(0)
+    obs.reset()
+    for _ in range(20000):  # 200 s of 0.03 W noise power (0.5 N at 6 cm/s)
+        assert obs.update(rng.normal(0.0, 0.03, 1), dt, True) == 1.0
 
 
 @pytest.mark.parametrize("bad, field", [

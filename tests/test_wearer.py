@@ -149,7 +149,7 @@ def test_a_wall_holds_a_sustained_push_and_releases_at_once(model, lag):
     assert z[rev + 1] < z[rev - 1] - 1e-5
 
 
-def _coupled_run(model, passivity: bool, stiffness=1e4, lag=0.02, seconds=5.0):
+def _coupled_run(model, passivity: bool, stiffness=1e4, lag=0.02, seconds=10.0):
     """The handle coupled by a stiff spring-damper (``stiffness`` [N/m], 20 N s/m, at most
     60 N) to a hand that reaches 5 cm up in 1 s and holds; servo lag ``lag`` [s]."""
     q0 = READY_POSE.copy()
@@ -179,17 +179,38 @@ def _coupled_run(model, passivity: bool, stiffness=1e4, lag=0.02, seconds=5.0):
 ENERGY_TOLERANCE = -0.15  # J: the closing note's tolerance of the observed port energy
 
 
+def test_sensor_noise_does_not_stiffen_the_arm(model):
+    """White noise of 0.5 N / 0.05 N m on every reading (several times a six-axis cuff
+    sensor's) while the arm is pushed about: the observer's energy random-walks around zero
+    at the start and at rest, and the margin and the new-low rule keep that from being taken
+    for a loss (with a margin of 0 and any negative sample counted, the damping rose 7-fold
+    here and the interaction forces tripled)."""
+    rng = np.random.default_rng(3)
+    ctl = WearerController(model)
+    q, qd = READY_POSE.copy(), np.zeros(8)
+    factors = []
+    for k in range(400):
+        f = 5.0 * np.array([math.sin(0.02 * k), 0.0, math.cos(0.015 * k)])
+        w = handle_wrench(model, q, f)
+        w += rng.normal(size=(3, 6)) * [0.5, 0.5, 0.5, 0.05, 0.05, 0.05]
+        r = ctl.step(q, qd, w, DT)
+        qd = r.joint_velocities
+        q = q + qd * DT
+        factors.append(r.damping_factor)
+    assert max(factors) < 1.5
+
+
 def test_a_stiff_coupling_through_a_lagging_servo_stays_passive(model):
     """10 kN/m at the handle, 20 ms servo lag, 100 Hz: the default handle damping is several
     times too low for that loop, and without the passivity controller the arm oscillates
     against the wearer for as long as they hold on (and gives them energy); with it, the
     oscillation dies out and every port's observed energy stays above the tolerance."""
-    f_off, e_off = _coupled_run(model, passivity=False)
-    tail = slice(-100, None)  # the last second
-    assert np.ptp(f_off[tail]) > 20.0
+    f_off, e_off = _coupled_run(model, passivity=False, seconds=5.0)
+    assert np.ptp(f_off[-100:]) > 20.0  # the last second
     assert e_off.min() < -1.0
     f_on, e_on = _coupled_run(model, passivity=True)
-    assert np.ptp(f_on[tail]) < 0.5
+    # no burst comes back once the damping was found (relaxing it to 1 did, at 3-5 s)
+    assert max(np.ptp(f_on[k:k + 100]) for k in range(400, 1000, 100)) < 0.5
     assert e_on.min() >= ENERGY_TOLERANCE
 
 

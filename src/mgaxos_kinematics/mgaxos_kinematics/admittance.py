@@ -126,10 +126,20 @@ class AdmittanceConfig:
         passivity_max_factor: largest damping factor the passivity controller may apply.
         passivity_rise: time constant [s] of the factor's growth while a port is short of
             energy (it multiplies by e every ``passivity_rise``).
-        passivity_recovery: time constant [s] of the factor's return to 1 once passive.
-        passivity_margin: a port counts as short of energy below this [J] (>= 0).
+        passivity_recovery: time constant [s] of the factor's return to its floor once no
+            port is short.
+        passivity_memory: time constant [s] of the floor's return to 1.
+        energy_window: the observer's energy leaks with this time constant [s]: a window
+            over the recent past (sensor noise integrates to a random walk that a plain sum
+            lets grow without bound, across any margin, while the arm moves).
+        passivity_margin: a port counts as short of energy below this [J], in [-1, capacity):
+            a small negative margin is the tolerance of sensor noise (the observed energy of
+            a noisy reading random-walks around its true value; at E = 0, at the start or at
+            rest, every negative sample would otherwise count as a loss).
         energy_capacity: the observer forgets energy banked beyond this per port [J], so that
-            a long passive past cannot pay for a later active phase.
+            a long passive past cannot pay for a later active phase; above the kinetic energy
+            the virtual masses store at their speed caps (0.3 J by default), which they give
+            back, passively, when the wearer brakes them.
     """
 
     tasks: dict[str, TaskAdmittance] = field(
@@ -138,10 +148,12 @@ class AdmittanceConfig:
     anti_windup: bool = True
     passivity: bool = True
     passivity_max_factor: float = 50.0
-    passivity_rise: float = 0.03
+    passivity_rise: float = 0.015
     passivity_recovery: float = 5.0
-    passivity_margin: float = 0.02
-    energy_capacity: float = 0.2
+    passivity_memory: float = 60.0
+    passivity_margin: float = -0.01
+    energy_capacity: float = 0.5
+    energy_window: float = 1.0
 
     def __post_init__(self) -> None:
         tasks = dict(self.tasks)
@@ -165,13 +177,17 @@ class AdmittanceConfig:
         for name, low, strict in (("passivity_max_factor", 1.0, False),
                                   ("passivity_rise", 0.0, True),
                                   ("passivity_recovery", 0.0, True),
+                                  ("passivity_memory", 0.0, True),
                                   ("passivity_margin", 0.0, False),
-                                  ("energy_capacity", 0.0, True)):
+                                  ("energy_capacity", 0.0, True),
+                                  ("energy_window", 0.0, True)):
             try:
                 v = float(getattr(self, name))
             except (TypeError, ValueError):
                 raise ValueError(f"{name} must be a number, got {getattr(self, name)!r}") \
                     from None
+            if name == "passivity_margin":
+                low, strict = -1.0, False  # a negative margin: an energy tolerance
             if not (math.isfinite(v) and (v > low if strict else v >= low)):
                 raise ValueError(f"{name} must be finite and {'>' if strict else '>='} "
                                  f"{low:g}, got {v}")
@@ -213,6 +229,17 @@ def task_forces(J: np.ndarray, blocks: list[slice], tau: np.ndarray, cutoff: flo
     return f
 
 
+#: A port below the margin counts as losing again only at a new low this much below the last
+#: one [J]: larger than the step of a noisy reading's energy at rest (2 N of noise at 5 mm/s,
+#: 0.1 mJ a period), far smaller than an oscillation's loss per period.
+NEW_LOW = 2e-3
+
+#: When a port stops losing energy, the damping factor's floor becomes this fraction of the
+#: factor that stopped it: the coupling that made the arm active is still there, and relaxing
+#: all the way back to 1 would let the oscillation grow again (a burst every few seconds).
+FLOOR_KEPT = 0.7
+
+
 class PassivityObserver:
     """Energy at each sensor port, and the damping factor that keeps the arm passive.
 
@@ -222,22 +249,28 @@ class PassivityObserver:
     admittance, its servo lag and a stiff coupling together are active (with a 10 kN/m
     coupling, a 20 ms servo lag and 100 Hz, the default handle damping is several times too
     low for stability). The controller raises the admittance damping by a factor c while a
-    port is short of energy (E_i below ``margin`` and still losing: P_i < 0), growing it by e
-    every ``rise`` seconds up to ``max_factor``; once no port is short it relaxes back to 1
-    with the time constant ``recovery``. A factor that grows until the loss stops, rather
-    than one computed to dissipate the deficit at once (Hannaford & Ryu's), finds the damping
-    the coupling needs instead of the largest one: dissipating a deficit within one period at
-    the small velocities of an oscillation's onset asks for a damping no wearer could move.
+    port is short of energy (E_i below ``margin`` and at a new low, NEW_LOW below the last),
+    growing it by e every ``rise`` seconds up to ``max_factor``; once no port is short it
+    relaxes with the time constant ``recovery`` to a floor, FLOOR_KEPT of the factor that
+    stopped the loss, which itself returns to 1 with the time constant ``memory`` (the
+    coupling that made the arm active is still there: relaxing to 1 at once brought the
+    oscillation back in bursts). A factor that grows until the loss stops, rather than one
+    computed to dissipate the deficit at once (Hannaford & Ryu's), finds the damping the
+    coupling needs instead of the largest one: dissipating a deficit within one period at the
+    small velocities of an oscillation's onset asks for a damping no wearer could move.
 
-    ``energy`` is the observer's (each E_i forgets what exceeds ``capacity``, so that a long
+    ``energy`` is the observer's: a window over the last ``window`` seconds (it leaks, so the
+    random walk of a noisy reading's energy stays bounded) capped at ``capacity`` (a long
     passive past cannot pay for a later active phase); ``total_energy`` the plain integral
     since the start, the figure a test of passivity reads.
     """
 
     def __init__(self, n_ports: int, capacity: float, max_factor: float, rise: float,
-                 recovery: float, margin: float) -> None:
+                 recovery: float, margin: float, memory: float = 60.0,
+                 window: float = 1.0) -> None:
         self.capacity, self.max_factor = capacity, max_factor
-        self.rise, self.recovery, self.margin = rise, recovery, margin
+        self.rise, self.recovery, self.margin, self.memory = rise, recovery, margin, memory
+        self.window = window
         self._n = n_ports
         self.reset()
 
@@ -245,7 +278,9 @@ class PassivityObserver:
         # plain floats: three ports, every control period
         self._energy = [0.0] * self._n
         self._total = [0.0] * self._n
-        self.factor = 1.0
+        self._low = [self.margin] * self._n
+        self.factor = self.floor = 1.0
+        self._was_short = False
 
     @property
     def energy(self) -> np.ndarray:
@@ -262,16 +297,27 @@ class PassivityObserver:
         next period (1 when ``enabled`` is False: the observer still observes)."""
         short = False
         cap, margin = self.capacity, self.margin
+        leak = math.exp(-dt / self.window)
         for i, p in enumerate(power.tolist() if hasattr(power, "tolist") else power):
-            e = self._energy[i] + p * dt
+            e = self._energy[i] * leak + p * dt
             self._energy[i] = e if e < cap else cap
             self._total[i] += p * dt
-            # a port whose banked energy is gone and which is losing energy right now
-            short = short or (e < margin and p < 0.0)
+            # short of energy: below the margin and at a new low, by more than the noise step
+            # (a port that exchanges nothing but sensor noise random-walks around its low)
+            if e >= margin:
+                self._low[i] = margin
+            elif e < self._low[i] - (NEW_LOW if self._low[i] < margin else 0.0):
+                self._low[i] = e
+                short = True
         if not enabled:
-            self.factor = 1.0
+            self.factor, self.floor = 1.0, 1.0
         elif short:
             self.factor = min(self.factor * math.exp(dt / self.rise), self.max_factor)
+            self._was_short = True
         else:
-            self.factor = 1.0 + (self.factor - 1.0) * math.exp(-dt / self.recovery)
+            if self._was_short:  # the loss stopped: remember most of what it took
+                self.floor = max(self.floor, FLOOR_KEPT * self.factor)
+                self._was_short = False
+            self.floor = 1.0 + (self.floor - 1.0) * math.exp(-dt / self.memory)
+            self.factor = self.floor + (self.factor - self.floor) * math.exp(-dt / self.recovery)
         return self.factor

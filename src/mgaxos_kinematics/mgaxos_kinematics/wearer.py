@@ -122,7 +122,8 @@ class WearerController:
         self._sensors = SensorStage(model)
         self.observer = PassivityObserver(N_SENSORS, c.energy_capacity,
                                           c.passivity_max_factor, c.passivity_rise,
-                                          c.passivity_recovery, c.passivity_margin)
+                                          c.passivity_recovery, c.passivity_margin,
+                                          c.passivity_memory, c.energy_window)
         self._M, self._D, self._K = np.empty(8), np.empty(8), np.empty(8)
         for name, rows in TASK_ROWS.items():
             t = c.tasks[name]
