@@ -323,3 +323,95 @@ def reanchor(J, qd, held, meas, x, v, dt, mode):
         v[7] = a[7]
         if math.isfinite(meas[13]):
             x[13] = _wrap(meas[13] + a[7] * dt)
+
+
+# ---------------------------------------------------------------------------- one call
+#: Layout of the workspace of wearer_step: name -> (offset, shape); wearer.py views it.
+WORKSPACE = {}
+_offset = 0
+for _name, _shape in (("positions", (3, 3)), ("rotations", (3, 3, 3)),
+                      ("jacobians", (3, 6, 8)), ("tau", (8,)), ("power", (3,)),
+                      ("force", (8,)), ("target", (14,)), ("x", (14,)), ("rest", (14,)),
+                      ("meas", (14,)), ("v", (8,)), ("L", (8, 8)), ("Linv", (8, 8)),
+                      ("Q", (8, 8))):
+    WORKSPACE[_name] = (_offset, _shape)
+    _offset += int(np.prod(np.array(_shape)))
+WORKSPACE_SIZE = _offset
+#: The integer constants of wearer_step: the sensors' D-H frames, then the task blocks'
+#: starts and stops (TASK_NAMES order).
+INT_FRAMES, INT_STARTS, INT_STOPS = 0, 3, 7
+#: Codes wearer_step returns.
+STAGE_OK, STAGE_NUMPY, STAGE_BAD_WRENCH = 0, 1, 2
+
+
+@njit
+def wearer_step(F, J, hand_position, phi, q0, wrenches, qd, origins, ints, cutoff,
+                max_force, max_torque, params, ws):
+    """The wearer stage in one call, its arrays in the workspace ``ws`` (WORKSPACE layout):
+    the readings' check (finite, within max_force / max_torque), wearer_stage. Returns
+    STAGE_OK, STAGE_BAD_WRENCH (nothing written: the caller names the field with
+    sensors.validate_wrenches) or STAGE_NUMPY (the numpy method must run; sensor buffers
+    filled)."""
+    f2, m2 = max_force * max_force, max_torque * max_torque
+    for s in range(3):
+        ff, mm = 0.0, 0.0
+        for k in range(3):
+            a, b = wrenches[s, k], wrenches[s, 3 + k]
+            if not (math.isfinite(a) and math.isfinite(b)):
+                return STAGE_BAD_WRENCH
+            ff += a * a
+            mm += b * b
+        if ff > f2 or mm > m2:
+            return STAGE_BAD_WRENCH
+    o = 0
+    positions = ws[o:o + 9].reshape((3, 3))
+    o += 9
+    rotations = ws[o:o + 27].reshape((3, 3, 3))
+    o += 27
+    jacobians = ws[o:o + 144].reshape((3, 6, 8))
+    o += 144
+    tau = ws[o:o + 8]
+    o += 8
+    power = ws[o:o + 3]
+    o += 3
+    force = ws[o:o + 8]
+    o += 8
+    target = ws[o:o + 14]
+    o += 14
+    x = ws[o:o + 14]
+    o += 14
+    rest = ws[o:o + 14]
+    o += 14
+    meas = ws[o:o + 14]
+    o += 14
+    v = ws[o:o + 8]
+    o += 8
+    L = ws[o:o + 64].reshape((8, 8))
+    o += 64
+    Linv = ws[o:o + 64].reshape((8, 8))
+    o += 64
+    Q = ws[o:o + 64].reshape((8, 8))
+    meas[0] = q0
+    ok = wearer_stage(F, ints[INT_FRAMES:INT_FRAMES + 3], origins, wrenches, qd, True, J,
+                      hand_position, phi, ints[INT_STARTS:INT_STARTS + 4],
+                      ints[INT_STOPS:INT_STOPS + 4], cutoff, params, x, rest, meas, v,
+                      positions, rotations, jacobians, tau, power, force, target, L, Linv, Q)
+    return STAGE_OK if ok else STAGE_NUMPY
+
+
+@njit
+def reanchor_held(J, qd, reconstructing, joint_limited, velocity_scale, blocked, n_active,
+                  meas, x, v, dt, mode, held):
+    """Which tasks anti-windup holds (all of them at a joint stop or the velocity limit; a
+    reconstructing task; the handle at a wall; only the first ``n_active``), into ``held``
+    (4,), then reanchor. Returns whether any is held."""
+    every = velocity_scale < 1.0
+    for j in range(8):
+        every = every or joint_limited[j]
+    anyheld = False
+    for k in range(4):
+        held[k] = k < n_active and (every or reconstructing[k] or (k == 1 and blocked))
+        anyheld = anyheld or held[k]
+    if anyheld:
+        reanchor(J, qd, held, meas, x, v, dt, mode)
+    return anyheld

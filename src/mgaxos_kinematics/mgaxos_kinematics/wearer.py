@@ -35,6 +35,7 @@ import numpy as np
 
 from . import _wearer_kernels, so3
 from .admittance import AdmittanceConfig, PassivityObserver, task_forces
+from .dh import MAX_SENSOR_FORCE, MAX_SENSOR_TORQUE
 from .fixtures import Fixtures
 from .model import TASK_ROWS, ExoskeletonModel, KinematicsBatch, as_configuration
 from .sensors import _FRAMES as _SENSOR_FRAMES
@@ -134,13 +135,22 @@ class WearerController:
         self._mode = {"admittance": 0, "rhythm": 1, "hold": 2}[c.scapula_mode]
         lim = model.limits
         self._xi_range = (float(lim.safe_lower[0]), float(lim.safe_upper[0]))
-        self._x = np.zeros(14)
-        self._rest = np.zeros(14)
-        self._meas = np.zeros(14)
-        self._target = np.zeros(14)
-        self._force = np.zeros(8)
-        # the compiled stage's parameters and work arrays (_wearer_kernels.wearer_stage)
-        P = _wearer_kernels
+        # every per-step array is a view of one workspace, which one kernel call fills
+        K = _wearer_kernels
+        self._ws = np.zeros(K.WORKSPACE_SIZE)
+        views = {name: self._ws[o:o + int(np.prod(shape))].reshape(shape)
+                 for name, (o, shape) in K.WORKSPACE.items()}
+        self._x, self._rest, self._meas = views["x"], views["rest"], views["meas"]
+        self._target, self._force, self._v = views["target"], views["force"], views["v"]
+        sk = self._sensors.kinematics
+        object.__setattr__(sk, "positions", views["positions"])
+        object.__setattr__(sk, "rotations", views["rotations"])
+        object.__setattr__(sk, "jacobians", views["jacobians"])
+        self._sensors.torques, self._sensors.power = views["tau"], views["power"]
+        self._ints = np.array([*_SENSOR_FRAMES, *(b.start for b in _ALL_BLOCKS),
+                               *(b.stop for b in _ALL_BLOCKS)], dtype=np.int64)
+        self._held = np.zeros(_NT, dtype=bool)
+        P = K
         self._params = np.zeros(P.N_PARAMS)
         self._params[P.P_M:P.P_M + 8] = self._M
         self._params[P.P_D:P.P_D + 8] = self._D
@@ -150,15 +160,14 @@ class WearerController:
         self._params[P.P_XI_LO], self._params[P.P_XI_HI] = self._xi_range
         self._params[P.P_MODE] = self._mode
         self._params[P.P_SPRINGS] = float(self._springs)
-        self._L, self._Linv, self._Q = np.empty((8, 8)), np.empty((8, 8)), np.empty((8, 8))
-        self._starts = np.array([b.start for b in _ALL_BLOCKS], dtype=np.int64)
-        self._stops = np.array([b.stop for b in _ALL_BLOCKS], dtype=np.int64)
+        self._max_wrench = (self._limits.get("max_force", MAX_SENSOR_FORCE),
+                            self._limits.get("max_torque", MAX_SENSOR_TORQUE))
         self.reset()
 
     def reset(self) -> None:
         """Forget the admittance state: at the next step the targets and the rest pose are
         the measured pose, the rates zero (after a refusal, a stop, a new wearer)."""
-        self._v = np.zeros(8)
+        self._v[:] = 0.0
         self._anchored = False
 
     def reset_energy(self) -> None:
@@ -186,14 +195,19 @@ class WearerController:
         try:
             q = as_configuration(q)
             qd = as_configuration(qd, "joint velocities")
-            w = validate_wrenches(wrenches, **self._limits)
             dt = float(dt)
             if not (math.isfinite(dt) and dt > 0.0):
                 raise ValueError(f"dt must be finite and > 0 s, got {dt}")
+            # a float (3, 6) array is checked by the compiled stage itself (and named by
+            # validate_wrenches if it is refused); anything else is checked here
+            w = wrenches
+            if not (self._fast and isinstance(w, np.ndarray) and w.dtype == np.float64
+                    and w.shape == (N_SENSORS, 6) and w.flags.c_contiguous):
+                w = validate_wrenches(wrenches, **self._limits)
+            kin = self.model.evaluate(q[None])
+            targets, force, blocked, names = self._stage(q, qd, w, kin, dt)
         except (ValueError, TypeError) as exc:
             return self._refuse(str(exc), t0)
-        kin = self.model.evaluate(q[None])
-        targets, force, blocked, names = self._stage(q, qd, w, kin, dt)
         tau, power = self._sensors.torques.copy(), self._sensors.power.copy()
         stage = time.perf_counter() - t0
         res = self.solver.step(q, targets, dt, kin=kin)
@@ -243,23 +257,25 @@ class WearerController:
         elif not sew_on:
             x[13], self._v[7] = math.nan, 0.0
         names = self._names(sew_on)
+        self._numpy_step = True
         xi_given = rate_given = 0.0
         if self._mode == 1:
             xi_given, rate_given = self.scapula_rule(q, qd)
-        if sew_on and self._fast:
-            P, sk = self._params, self._sensors.kinematics
-            P[_wearer_kernels.P_FACTOR], P[_wearer_kernels.P_DT] = self.observer.factor, dt
-            P[_wearer_kernels.P_XI_GIVEN], P[_wearer_kernels.P_RATE_GIVEN] = xi_given, rate_given
-            self._meas[0] = q[0]
-            if _wearer_kernels.wearer_stage(
-                    kin.frames[0], _SENSOR_FRAMES, self.model.sensor_origins, w, qd, True,
-                    kin.jacobian[0], kin.handle_position[0], phi, self._starts,
-                    self._stops, self.solver.config.singular_value_cutoff, P, x,
-                    self._rest, self._meas, self._v, sk.positions, sk.rotations,
-                    sk.jacobians, self._sensors.torques, self._sensors.power, self._force,
-                    self._target, self._L, self._Linv, self._Q):
+        if sew_on and self._fast and w is not None:
+            K, P = _wearer_kernels, self._params
+            P[K.P_FACTOR], P[K.P_DT] = self.observer.factor, dt
+            P[K.P_XI_GIVEN], P[K.P_RATE_GIVEN] = xi_given, rate_given
+            code = K.wearer_step(kin.frames[0], kin.jacobian[0], kin.handle_position[0], phi,
+                                 float(q[0]), w, qd, self.model.sensor_origins, self._ints,
+                                 self.solver.config.singular_value_cutoff,
+                                 *self._max_wrench, P, self._ws)
+            self._numpy_step = code != K.STAGE_OK
+            if code == K.STAGE_OK:
                 return self._targets(True), self._force.copy(), False, names
+            if code == K.STAGE_BAD_WRENCH:
+                validate_wrenches(w, **self._limits)  # raises, naming the field
         else:
+            w = validate_wrenches(w, **self._limits)  # (again, if step did: it is cheap here)
             self._sensors.update(kin, w, qd)
         return self._admit_numpy(q, qd, kin, self._sensors.torques, dt,
                                  self._measure(q, kin), sew_on, names, xi_given, rate_given)
@@ -314,7 +330,7 @@ class WearerController:
             coast = J[1:4] @ qd * tau_s if tau_s > 0.0 else None
             x[1:4], v[1:4], blocked = self.fixtures.constrain(p, x[1:4].copy(), v[1:4], coast)
         self._clamp_leads(meas)
-        self._v = v
+        self._v[:] = v
         # this period's targets are where the virtual dynamics is now, with its new rate: a
         # target already advanced by v dt would lead by a period, and the solver's error term
         # would drive the task (1 + K dt) times too fast (as teleop/logic.py explains)
@@ -363,6 +379,13 @@ class WearerController:
         """Re-anchor the tasks the solver held back (module docstring, step 5)."""
         if not self.config.anti_windup:
             return np.zeros(_NT, dtype=bool)
+        if self._fast and len(names) == _NT and not self._numpy_step:
+            # the stage's kernel left this step's measured values in the workspace
+            _wearer_kernels.reanchor_held(
+                kin.jacobian[0], res.joint_velocities, res.reconstructing, res.joint_limited,
+                res.velocity_scale, blocked, _NT, self._meas, self._x, self._v, dt,
+                self._mode, self._held)
+            return self._held.copy()
         if res.velocity_scale < 1.0 or res.joint_limited.any():
             held = np.ones(_NT, dtype=bool)
         else:
@@ -373,10 +396,6 @@ class WearerController:
         if not held.any():
             return held
         meas = self._measure(q, kin)
-        if self._fast and not math.isnan(meas[13]):
-            _wearer_kernels.reanchor(kin.jacobian[0], res.joint_velocities, held, meas,
-                                     self._x, self._v, dt, self._mode)
-            return held
         achieved = kin.jacobian[0] @ res.joint_velocities  # (8,) executed task rates
         x = self._x
         for name in names:
