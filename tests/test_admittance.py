@@ -229,3 +229,17 @@ def test_admittance_config_refusals_name_the_field():
         AdmittanceConfig(passivity_rise=0.0)
     with pytest.raises(ValueError, match="passivity_margin"):
         AdmittanceConfig(passivity_margin=1.0)
+
+
+def test_energy_carried_from_one_port_to_another_is_not_activity():
+    """A lever: what one cuff takes in, another gives back (a pre-loaded strap relaxing). The
+    arm as a whole is passive: no damping is added, whatever a single port shows."""
+    obs = PassivityObserver(3, capacity=0.5, max_factor=10.0, rise=0.015, recovery=1.0,
+                            margin=-0.01)
+    for _ in range(300):
+        assert obs.update(np.array([2.0, -1.9, 0.0]), 0.01, True) == 1.0
+    assert obs.total_energy[1] == pytest.approx(-5.7)
+    assert obs.energy[1] < -0.5 < 0.0 < obs.arm_energy
+    for _ in range(100):  # now the sum loses: the controller acts
+        obs.update(np.array([1.0, -1.9, 0.0]), 0.01, True)
+    assert obs.factor > 1.0 and obs.arm_energy < 0.0

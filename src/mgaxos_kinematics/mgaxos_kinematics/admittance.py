@@ -245,19 +245,24 @@ class PassivityObserver:
 
     The observer (Hannaford & Ryu 2002) integrates the power the wearer puts in at each port,
     E_i += P_i dt with P_i = w_i . v_i (base frame: the wrench and the sensor's measured
-    twist). E_i < 0 means the arm has given the wearer energy it never received there: the
-    admittance, its servo lag and a stiff coupling together are active (with a 10 kN/m
-    coupling, a 20 ms servo lag and 100 Hz, the default handle damping is several times too
-    low for stability). The controller raises the admittance damping by a factor c while a
-    port is short of energy (E_i below ``margin`` and at a new low, NEW_LOW below the last),
-    growing it by e every ``rise`` seconds up to ``max_factor``; once no port is short it
-    relaxes with the time constant ``recovery`` to a floor, FLOOR_KEPT of the factor that
-    stopped the loss, which itself returns to 1 with the time constant ``memory`` (the
-    coupling that made the arm active is still there: relaxing to 1 at once brought the
-    oscillation back in bursts). A factor that grows until the loss stops, rather than one
-    computed to dissipate the deficit at once (Hannaford & Ryu's), finds the damping the
-    coupling needs instead of the largest one: dissipating a deficit within one period at the
-    small velocities of an oscillation's onset asks for a damping no wearer could move.
+    twist), and over all three, E = sum_i E_i: the arm is a passive 3-port when E never falls
+    below a bound, and E < 0 means it has given the wearer energy it never received (the
+    admittance, its servo lag and a stiff coupling together are active: with a 10 kN/m
+    coupling, a 20 ms servo lag and 100 Hz the default handle damping is several times too
+    low for stability). The sum decides, not each port: a rigid arm carries energy from one
+    cuff to another like a lever, and a strap pre-loaded by a fitting error and relaxing does
+    just that (measured: -0.03 J at the upper arm while the arm gained tens of joules at the
+    other two; taken for activity, it raised the damping 50-fold and froze the arm under the
+    wearer). The controller raises the admittance damping by a factor c while the arm is
+    short of energy (E below ``margin`` and at a new low, NEW_LOW below the last), growing it
+    by e every ``rise`` seconds up to ``max_factor``; once it is not, c relaxes with the time
+    constant ``recovery`` to a floor, FLOOR_KEPT of the factor that stopped the loss, which
+    itself returns to 1 with the time constant ``memory`` (the coupling that made the arm
+    active is still there: relaxing to 1 at once brought the oscillation back in bursts). A
+    factor that grows until the loss stops, rather than one computed to dissipate the deficit
+    at once (Hannaford & Ryu's), finds the damping the coupling needs instead of the largest
+    one: dissipating a deficit within one period at the small velocities of an oscillation's
+    onset asks for a damping no wearer could move.
 
     ``energy`` is the observer's: a window over the last ``window`` seconds (it leaks, so the
     random walk of a noisy reading's energy stays bounded) capped at ``capacity`` (a long
@@ -278,7 +283,8 @@ class PassivityObserver:
         # plain floats: three ports, every control period
         self._energy = [0.0] * self._n
         self._total = [0.0] * self._n
-        self._low = [self.margin] * self._n
+        self._arm = 0.0
+        self._low = self.margin
         self.factor = self.floor = 1.0
         self._was_short = False
 
@@ -288,6 +294,11 @@ class PassivityObserver:
         return np.array(self._energy)
 
     @property
+    def arm_energy(self) -> float:
+        """The windowed, capped energy [J] of all ports together: the controller's input."""
+        return self._arm
+
+    @property
     def total_energy(self) -> np.ndarray:
         """(n_ports,) the energy put in at each port since the start or the reset [J]."""
         return np.array(self._total)
@@ -295,20 +306,25 @@ class PassivityObserver:
     def update(self, power, dt: float, enabled: bool) -> float:
         """Add one period's port ``power`` [W] (dt [s]); return the damping factor for the
         next period (1 when ``enabled`` is False: the observer still observes)."""
-        short = False
         cap, margin = self.capacity, self.margin
         leak = math.exp(-dt / self.window)
+        total = 0.0
         for i, p in enumerate(power.tolist() if hasattr(power, "tolist") else power):
             e = self._energy[i] * leak + p * dt
             self._energy[i] = e if e < cap else cap
             self._total[i] += p * dt
-            # short of energy: below the margin and at a new low, by more than the noise step
-            # (a port that exchanges nothing but sensor noise random-walks around its low)
-            if e >= margin:
-                self._low[i] = margin
-            elif e < self._low[i] - (NEW_LOW if self._low[i] < margin else 0.0):
-                self._low[i] = e
-                short = True
+            total += p
+        # the arm as one n-port: its energy decides (see the class docstring)
+        e = self._arm * leak + total * dt
+        self._arm = e if e < cap else cap
+        # short of energy: below the margin and at a new low, by more than the noise step
+        # (an arm that exchanges nothing but sensor noise random-walks around its low)
+        short = False
+        if e >= margin:
+            self._low = margin
+        elif e < self._low - (NEW_LOW if self._low < margin else 0.0):
+            self._low = e
+            short = True
         if not enabled:
             self.factor, self.floor = 1.0, 1.0
         elif short:
