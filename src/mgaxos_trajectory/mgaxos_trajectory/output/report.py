@@ -2,8 +2,11 @@
 
 For each ``DIR/<scenario>/summary.json`` (sorted by name): the key figures (from the summary,
 units stated), the comparison with the paper and the table of readings where the scenario has
-them, every figure with its caption, and links to the raw files. At the end, the meaning and
-unit of every ``summary.json`` field (:data:`mgaxos_trajectory.sim.runner.SUMMARY_FIELDS`).
+them, every figure with its caption, and links to the raw files; a wearer scenario's summary
+(``kind: wearer``) gets its section from :mod:`.wearer_report`, and the page then opens with
+the transparency table of all of them. At the end, the meaning and unit of every
+``summary.json`` field (:data:`mgaxos_trajectory.sim.runner.SUMMARY_FIELDS`, and the wearer
+ones).
 
 The table helpers (:func:`comparison_table`, :func:`text_table`, :func:`markdown_table`) are
 shared with ``mgaxos-sim``'s console output and the documentation.
@@ -206,21 +209,39 @@ def write_index(out_dir: Path) -> Path:
     Raises:
         OSError: if it cannot be written; ValueError for an unreadable summary.json.
     """
+    from .wearer_report import (  # imported here: it imports this module's helpers
+        transparency_table,
+        wearer_fields_html,
+        wearer_section,
+    )
+
     out_dir = Path(out_dir)
-    sections, toc = [], []
+    sections, toc, wearer = [], [], []
     for sj in sorted(out_dir.glob("*/summary.json")):
         s = json.loads(sj.read_text(encoding="utf-8"))
-        sections.append(_scenario_section(sj.parent, s))
+        if s.get("kind") == "wearer":
+            wearer.append(s)
+            sections.append(wearer_section(sj.parent, s))
+        else:
+            sections.append(_scenario_section(sj.parent, s))
         toc.append(f'<a href="#{html.escape(sj.parent.name)}">{html.escape(s["scenario"])}</a>')
     fields = _html_table(["field", "unit", "meaning"],
                          [[k, u, m] for k, (u, m) in SUMMARY_FIELDS.items()])
+    overview = ""
+    if wearer:
+        overview = ("<h2 id=\"transparency\">Transparency: the wearer scenarios</h2>\n"
+                    "<p>This project's wearer mode beside the baseline (one handle sensor, a "
+                    "6-D admittance, one damped pseudo-inverse), the same simulated wearer "
+                    "in the same runs.</p>\n" + _html_table(*transparency_table(wearer)))
+        fields += ("\n<h2 id=\"wearer-fields\">The fields of a wearer scenario's "
+                   "summary.json</h2>\n" + wearer_fields_html())
     page = (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
         f"<title>MGAXOS simulation results</title><style>{_CSS}</style></head><body>\n"
-        "<h1>MGAXOS simulation results (paper Section VII)</h1>\n"
+        "<h1>MGAXOS simulation results (paper Section VII; the wearer scenarios)</h1>\n"
         f"<p>Scenarios: {' | '.join(toc) or 'none'}. How to read them: README.md, "
         "section Results, and docs/results.md.</p>\n"
-        + "\n".join(sections)
+        + overview + "\n".join(sections)
         + "\n<h2 id=\"fields\">The fields of summary.json</h2>\n" + fields
         + "\n</body></html>\n"
     )

@@ -1,12 +1,18 @@
-"""``mgaxos-sim``: run the paper's Section VII simulations without ROS and write the results.
+"""``mgaxos-sim``: run the paper's Section VII simulations and the wearer scenarios without ROS
+and write the results.
 
-    python -m mgaxos_trajectory.sim.simulate --scenario {A,B,all} --out DIR
+    python -m mgaxos_trajectory.sim.simulate --scenario {A,B,wearer_...,all} --out DIR
         [--config-dir DIR] [--no-bag] [--no-plots] [--no-variants] [--quiet]
 
 For each scenario it writes ``DIR/<scenario>/`` (see :mod:`mgaxos_trajectory.output.files` for
-the files), then ``DIR/index.html`` (:mod:`mgaxos_trajectory.output.report`), and prints where
-everything is. ``--scenario`` takes a name, ``all`` or the path of a scenario file (anything
-with a path separator or ending in .yaml/.yml is a path). Exit status: 0 on success; 2 for a
+the files; a wearer scenario's: :mod:`mgaxos_trajectory.output.wearer_files`), then
+``DIR/index.html`` (:mod:`mgaxos_trajectory.output.report`), prints where everything is and,
+when wearer scenarios ran, the transparency table
+(:mod:`mgaxos_trajectory.sim.transparency`). ``--scenario`` takes a name (``A`` for
+``scenario_A.yaml``, ``wearer_free_reaching`` for ``wearer_free_reaching.yaml``), ``all``
+(every ``scenario_*.yaml``, then every ``wearer_*.yaml``) or the path of a scenario file
+(anything with a path separator or ending in .yaml/.yml is a path; a file with a ``wearer``
+section is a wearer scenario). Exit status: 0 on success; 2 for a
 bad scenario or command line, including an ``--out`` that is a file, cannot be created or is
 not writable (checked before anything runs); 1 if an output could not be written (then it
 says which, and not where the results are).
@@ -36,7 +42,15 @@ from ..output.files import (
 )
 from ..output.report import comparison_table, text_table, write_index
 from ..scenario import ScenarioError, available_scenarios, load_scenario
+from ..wearer_scenario import PREFIX as WEARER_PREFIX
+from ..wearer_scenario import (
+    WearerScenario,
+    available_wearer_scenarios,
+    is_wearer_file,
+    load_wearer_scenario,
+)
 from .runner import BOUND_TOLERANCE, run_scenario, summarize
+from .transparency import print_table, run_and_write_wearer
 
 __all__ = [
     "OutputDirError",
@@ -51,7 +65,8 @@ ENV_CONFIG_DIR = "MGAXOS_CONFIG_DIR"
 
 
 def _has_scenarios(d: Path) -> bool:
-    return d.is_dir() and any(d.glob("scenario_*.yaml"))
+    return d.is_dir() and (any(d.glob("scenario_*.yaml"))
+                           or any(d.glob(f"{WEARER_PREFIX}*.yaml")))
 
 
 def find_config_dir(explicit: str | os.PathLike | None = None) -> Path:
@@ -231,8 +246,10 @@ def _parser() -> argparse.ArgumentParser:
                     "OUT/index.html (all of it on one page).",
     )
     p.add_argument("--scenario", default="all",
-                   help="a scenario name (A, B, ...: config/scenario_<NAME>.yaml), the path of "
-                        "a scenario YAML file, or 'all' (default)")
+                   help="a scenario name (A, B, ...: config/scenario_<NAME>.yaml; "
+                        "wearer_free_reaching, ...: config/wearer_*.yaml), the path of a "
+                        "scenario YAML file, or 'all' (default: every scenario, then every "
+                        "wearer scenario)")
     p.add_argument("--out", default="results",
                    help="output directory, created if missing (default: results)")
     p.add_argument("--config-dir", default=None,
@@ -262,12 +279,18 @@ def _load(arg: str, config_dir_opt: str | None) -> list:
             )
         if p.suffix not in (".yaml", ".yml"):
             raise ScenarioError(f"--scenario {arg}: a scenario file must end in .yaml or .yml")
-        return [load_scenario(p)]
+        return [load_wearer_scenario(p) if is_wearer_file(p) else load_scenario(p)]
     config_dir = find_config_dir(config_dir_opt)
-    names = available_scenarios(config_dir) if arg == "all" else [arg]
-    if not names:
-        raise ScenarioError(f"no scenario_*.yaml in {config_dir}")
-    return [load_scenario(n, config_dir) for n in names]
+    if arg == "all":
+        names = available_scenarios(config_dir)
+        wearer = available_wearer_scenarios(config_dir)
+        if not names and not wearer:
+            raise ScenarioError(f"no scenario_*.yaml or {WEARER_PREFIX}*.yaml in {config_dir}")
+        return ([load_scenario(n, config_dir) for n in names]
+                + [load_wearer_scenario(n, config_dir) for n in wearer])
+    if arg.startswith(WEARER_PREFIX):
+        return [load_wearer_scenario(arg, config_dir)]
+    return [load_scenario(arg, config_dir)]
 
 
 def check_out_dir(out: Path, names: list[str]) -> None:
@@ -305,9 +328,13 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, OutputDirError) as exc:
         print(f"mgaxos-sim: error: {exc}", file=sys.stderr)
         return 2
-    failed = []
+    failed, wearer = [], []
     for sc in scenarios:
         try:
+            if isinstance(sc, WearerScenario):
+                wearer.append(run_and_write_wearer(sc, out, plots=not args.no_plots,
+                                                   quiet=args.quiet))
+                continue
             run_and_write(
                 sc, out, plots=not args.no_plots, bag=not args.no_bag,
                 variants=not args.no_variants, quiet=args.quiet,
@@ -325,6 +352,8 @@ def main(argv: list[str] | None = None) -> int:
         failed.append("index.html")
     else:
         _say(args.quiet, f"   wrote {index}")
+    if not args.quiet:
+        print_table(wearer)
     if failed:
         print(f"mgaxos-sim: the results in {out} are incomplete (failed: {', '.join(failed)})",
               file=sys.stderr)

@@ -42,9 +42,12 @@ __all__ = [
     "LAG_WINDOW",
     "OSCILLATION_WINDOW",
     "WEARER_METRIC_FIELDS",
+    "WEARER_SUMMARY_FIELDS",
     "WearerRunLog",
+    "manipulability_at",
     "run_wearer",
     "summarize_wearer",
+    "wearer_summary",
 ]
 
 #: The two controllers a wearer scenario runs: this project's wearer mode, the baseline.
@@ -430,4 +433,74 @@ def summarize_wearer(log: WearerRunLog) -> dict:
         "rejected_steps": int(np.count_nonzero(~log.ok)),
         "all_finite": finite,
         "errors": list(log.errors),
+    }
+
+
+# --------------------------------------------------------------------------- summary.json
+#: The top-level fields of a wearer ``summary.json`` (the metrics of each controller are in
+#: WEARER_METRIC_FIELDS): name -> (unit, meaning).
+WEARER_SUMMARY_FIELDS: dict[str, tuple[str, str]] = {
+    "scenario": ("-", "scenario name (the results folder)"),
+    "kind": ("-", "'wearer': a wearer scenario (config/wearer_*.yaml)"),
+    "description": ("-", "scenario description (from the YAML file)"),
+    "steps": ("-", "number of control steps"),
+    "dt": ("s", "control period"),
+    "duration_s": ("s", "simulated time, steps x dt"),
+    "intention": ("-", "the wearer's intention (a named case or 'intention')"),
+    "intention_duration_s": ("s", "duration of the intention's segments (holds included)"),
+    "coupling_stiffness": ("N/m", "translational stiffness of each cuff's coupling, 3 values"),
+    "length_error": ("m", "fitting error of the passive lengths (scapula, upper_arm, forearm, "
+                     "hand): the person's minus the arm's, 4 values"),
+    "sensor_noise_std": ("N, N m", "white noise std per force and per torque component"),
+    "sensor_bias_max": ("N, N m", "largest |bias| of a force and of a torque component"),
+    "sensor_time_constant": ("s", "first-order lag of the sensors (0: none)"),
+    "servo_time_constant": ("s", "the simulated servo's first-order lag"),
+    "solver_servo_time_constant": ("s", "the lag the solver is told (solver.servo_time_"
+                                   "constant)"),
+    "fixtures": ("-", "names of the virtual fixtures"),
+    "controllers": ("-", "the controllers run: 'wearer' and, with baseline: true, 'baseline'"),
+    "wearer": ("-", "this project's wearer mode: the metrics below"),
+    "baseline": ("-", "the baseline with the same wearer: the metrics below (null if not run)"),
+    "rms_force_ratio": ("-", "this project's RMS force over the baseline's, per cuff (3 "
+                        "values) and summed (4th); < 1: this project is lighter to wear "
+                        "(null without a baseline)"),
+    "output_time_s": ("s", "wall time spent writing the CSV logs and figures"),
+}
+
+
+def wearer_summary(scenario: WearerScenario, logs: dict[str, WearerRunLog]) -> dict:
+    """The ``summary.json`` of a wearer scenario from its logs by controller name (the
+    fields of WEARER_SUMMARY_FIELDS; ``output_time_s`` is added by the writer)."""
+    main = logs.get("wearer") or next(iter(logs.values()))
+    wearer = scenario.build_wearer(main.model)
+    fx = wearer.effects
+    bias = np.zeros((_NS, 6)) if fx.bias is None else np.abs(fx.bias)
+    metrics = {name: summarize_wearer(log) for name, log in logs.items()}
+    ratio = None
+    if "wearer" in metrics and "baseline" in metrics:
+        a, b = metrics["wearer"], metrics["baseline"]
+        ratio = [_f(x / y) if y > 0 else None for x, y in
+                 zip([*a["rms_force"], a["rms_force_sum"]],
+                     [*b["rms_force"], b["rms_force_sum"]], strict=True)]
+    return {
+        "scenario": scenario.name,
+        "kind": "wearer",
+        "description": scenario.description,
+        "steps": main.n,
+        "dt": scenario.dt,
+        "duration_s": main.n * scenario.dt,
+        "intention": wearer.intention.name,
+        "intention_duration_s": wearer.intention.duration,
+        "coupling_stiffness": [wearer.couplings[s].stiffness for s in SENSOR_NAMES],
+        "length_error": list(wearer.length_error),
+        "sensor_noise_std": [fx.force_noise_std, fx.torque_noise_std],
+        "sensor_bias_max": [float(bias[:, :3].max()), float(bias[:, 3:].max())],
+        "sensor_time_constant": fx.time_constant,
+        "servo_time_constant": scenario.base.servo.time_constant,
+        "solver_servo_time_constant": scenario.base.solver.servo_time_constant,
+        "fixtures": list(scenario.fixtures.names),
+        "controllers": list(logs),
+        "wearer": metrics.get("wearer"),
+        "baseline": metrics.get("baseline"),
+        "rms_force_ratio": ratio,
     }
