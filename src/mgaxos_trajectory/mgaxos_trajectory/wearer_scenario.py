@@ -105,6 +105,11 @@ class WearerScenarioError(ScenarioError):
     """An invalid wearer scenario; the message names the file and the field."""
 
 
+class _WCtx(_Ctx):
+    def error(self, path: str, msg: str) -> WearerScenarioError:
+        return WearerScenarioError(f"{self.source}: {path}: {msg}")
+
+
 @dataclass
 class WearerScenario:
     """A validated wearer scenario (see the module docstring for the file).
@@ -309,7 +314,7 @@ def parse_wearer_scenario(raw, source: str = "<wearer scenario>") -> WearerScena
         ScenarioError (WearerScenarioError for the wearer's own sections): naming ``source``
             and the offending field.
     """
-    ctx = _Ctx(source)
+    ctx = _WCtx(source)
     if not isinstance(raw, dict):
         raise WearerScenarioError(f"{source}: expected a mapping at the top level, got "
                                   f"{raw!r}")
@@ -318,7 +323,11 @@ def parse_wearer_scenario(raw, source: str = "<wearer scenario>") -> WearerScena
         if key not in data:
             raise ctx.error(key, "required field missing")
     admittance, rhythm = _parse_admittance(ctx, data.get("admittance"))
-    base = parse_scenario(_base_raw(ctx, data, rhythm), source=source)
+    try:
+        base = parse_scenario(_base_raw(ctx, data, rhythm), source=source)
+    except ScenarioError as exc:  # the rhythm is checked as the held scenario's scapula task
+        msg = str(exc).replace(f"{source}: tasks.scapula", f"{source}: admittance.rhythm")
+        raise WearerScenarioError(msg) from None
     intention, options = _parse_wearer_section(ctx, data["wearer"])
     fixtures = _parse_fixtures(ctx, data.get("fixtures"))
     baseline = _bool(ctx, data.get("baseline", False), "baseline")

@@ -4,11 +4,15 @@
 mgaxos_trajectory.sim.transparency`` print and the README quotes: per wearer scenario one row
 for this project's wearer mode and one for the baseline with the same wearer. Its columns:
 the RMS and peak interaction force per cuff (upper arm / forearm / handle) and the RMS summed
-over the three [N], the wearer-to-exoskeleton lag [ms], the handle's path error against the
+over the three [N], the wearer-to-exoskeleton lag [ms] (">=500": at the edge of the searched
+window, so at least that), the handle's path error against the
 person's hand (RMS / max) [mm], the lowest port energy over the three ports [J], the lowest
 m_i / m_bar_i over the bounded tasks, the steps past a joint limit, the deepest wall
 penetration [mm] and the largest last-second force peak-to-peak over the cuffs [N] (the
-oscillation measure). :func:`wearer_section` is a wearer scenario's part of ``index.html``.
+oscillation measure). :func:`transparency_compact` is the README's form of it (one row per
+scenario, each cell "this project / baseline"). Energies, ratios, penetrations and
+peak-to-peaks are printed with fixed decimals, so that round-off never changes the text.
+:func:`wearer_section` is a wearer scenario's part of ``index.html``.
 """
 
 from __future__ import annotations
@@ -16,12 +20,14 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from ..sim.wearer_runner import WEARER_METRIC_FIELDS, WEARER_SUMMARY_FIELDS
+from ..sim.wearer_runner import LAG_WINDOW, WEARER_METRIC_FIELDS, WEARER_SUMMARY_FIELDS
 from .report import _html_table, markdown_table
 from .wearer_plots import WEARER_FIGURES
 
 __all__ = [
+    "COMPACT_HEADER",
     "TRANSPARENCY_HEADER",
+    "transparency_compact",
     "transparency_rows",
     "transparency_table",
     "wearer_fields_markdown",
@@ -42,8 +48,24 @@ def _g(v, digits: int = 3) -> str:
     return "-" if v is None else f"{v:.{digits}g}"
 
 
+def _fixed(v, decimals: int = 3, scale: float = 1.0) -> str:
+    """Fixed decimals (round-off-sized values print as 0, never as -0.000 or 4.4e-08)."""
+    if v is None:
+        return "-"
+    text = f"{scale * v:.{decimals}f}"
+    return text[1:] if text.startswith("-") and not text.strip("-0.") else text
+
+
 def _three(values) -> str:
     return " / ".join(_g(v) for v in values)
+
+
+def _lag(v) -> str:
+    """The lag [ms]; at the edge of the searched window it is only a lower bound."""
+    if v is None:
+        return "-"
+    edge = abs(v) >= LAG_WINDOW - 1e-9
+    return (">=" if v > 0 else "<=") + f"{1e3 * v:.0f}" if edge else f"{1e3 * v:.0f}"
 
 
 def _min(values) -> float | None:
@@ -62,17 +84,51 @@ def transparency_rows(summary: dict) -> list[list[str]]:
         m = summary.get(key)
         if m is None:
             continue
-        pen = m["wall_penetration_max"]
-        rows.append([
-            _label(summary["scenario"]), _CONTROLLER[key], _three(m["rms_force"]),
-            _three(m["peak_force"]), _g(m["rms_force_sum"]),
-            "-" if m["lag_s"] is None else f"{1e3 * m['lag_s']:.0f}",
-            f"{1e3 * m['path_error_rms']:.3g} / {1e3 * m['path_error_max']:.3g}",
-            _g(min(m["port_energy_min"])), _g(_min(m["min_manipulability_ratio"])),
-            str(m["steps_past_joint_limit"]), "-" if pen is None else f"{1e3 * pen:.3g}",
-            _g(max(m["last_second_force_ptp"])),
-        ])
+        c = _cells(m)
+        rows.append([_label(summary["scenario"]), _CONTROLLER[key],
+                     _three(m["rms_force"]), _three(m["peak_force"]), c["sum"], c["lag"],
+                     f"{c['path_rms']} / {_g(1e3 * m['path_error_max'])}", c["energy"],
+                     c["ratio"], str(m["steps_past_joint_limit"]), c["penetration"],
+                     c["ptp"]])
     return rows
+
+
+def _cells(m: dict) -> dict[str, str]:
+    """The formatted values of one controller's metrics (shared by both tables)."""
+    return {
+        "sum": _g(m["rms_force_sum"]),
+        "lag": _lag(m["lag_s"]),
+        "path_rms": _g(1e3 * m["path_error_rms"]),
+        "energy": _fixed(min(m["port_energy_min"])),
+        "ratio": _fixed(_min(m["min_manipulability_ratio"])),
+        "penetration": _fixed(m["wall_penetration_max"], 3, 1e3),
+        "ptp": _fixed(max(m["last_second_force_ptp"]), 2),
+    }
+
+
+COMPACT_HEADER = [
+    "scenario", "RMS force upper arm [N]", "forearm [N]", "handle [N]", "sum [N]",
+    "lag [ms]", "path error RMS [mm]", "min port energy [J]", "min m/m_bar",
+    "wall penetration [mm]", "last-second ptp [N]",
+]
+
+
+def transparency_compact(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """The README's form of the table: one row per scenario, each cell "this project /
+    baseline" (scenarios run with the baseline only)."""
+    rows = []
+    for s in summaries:
+        a, b = s.get("wearer"), s.get("baseline")
+        if a is None or b is None:
+            continue
+        ca, cb = _cells(a), _cells(b)
+        pair = lambda x, y: f"{x} / {y}"  # noqa: E731
+        rows.append([_label(s["scenario"])]
+                    + [pair(_g(x), _g(y)) for x, y in zip(a["rms_force"], b["rms_force"],
+                                                          strict=True)]
+                    + [pair(ca[k], cb[k]) for k in ("sum", "lag", "path_rms", "energy",
+                                                     "ratio", "penetration", "ptp")])
+    return COMPACT_HEADER, rows
 
 
 def transparency_table(summaries: list[dict]) -> tuple[list[str], list[list[str]]]:

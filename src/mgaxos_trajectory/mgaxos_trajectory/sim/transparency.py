@@ -1,7 +1,7 @@
 """The transparency benchmark: the wearer scenarios through both controllers, one table.
 
     python -m mgaxos_trajectory.sim.transparency [--out DIR] [--scenario NAME|PATH ...]
-        [--config-dir DIR] [--quiet]
+        [--config-dir DIR] [--no-plots] [--quiet]
 
 runs every ``config/wearer_*.yaml`` (or the named ones) with this project's wearer mode and
 with the baseline (one handle sensor, a 6-D admittance, one damped pseudo-inverse of the
@@ -113,6 +113,7 @@ def _parser() -> argparse.ArgumentParser:
                         "the path of its YAML file; repeatable (default: every "
                         "config/wearer_*.yaml)")
     p.add_argument("--config-dir", default=None, help="directory of the scenario files")
+    p.add_argument("--no-plots", action="store_true", help="with --out: no PNG figures")
     p.add_argument("--quiet", action="store_true", help="print the table only")
     return p
 
@@ -139,7 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     summaries = []
     try:
         for sc in scenarios:
-            summaries.append(run_and_write_wearer(sc, out, baseline=True, quiet=args.quiet))
+            summaries.append(run_and_write_wearer(sc, out, plots=not args.no_plots,
+                                                  baseline=True, quiet=args.quiet))
         if out is not None:
             _say(args.quiet, f"   wrote {write_index(out)}")
     except (OSError, ValueError) as exc:
