@@ -39,8 +39,9 @@ WEARER_FIGURES: dict[str, str] = {
     "port_energy.png": "energy the wearer has put in at each sensor port since the start (< 0: "
                        "the arm gave energy back; dashed: the -0.15 J tolerance) and the "
                        "passivity controller's damping factor",
-    "manipulability_ratio.png": "m_i / m_bar_i of every bounded task for both controllers "
-                                "(1: at the bound; dotted: 0.98)",
+    "manipulability_ratio.png": "m_i / m_bar_i of every bounded task whose index moves (not "
+                                "the scapula's m1, always 1) for both controllers (1: at the "
+                                "bound; dotted: 0.98)",
     "wall.png": "scenes with a wall: the handle's distance to it (< 0: inside) and the "
                 "wearer's push into it",
 }
@@ -135,7 +136,10 @@ def figure_port_energy(logs: dict[str, WearerRunLog]):
 def figure_manipulability_ratio(logs: dict[str, WearerRunLog]):
     """m_i / m_bar_i of every task with a bound, both controllers."""
     main = _main(logs)
-    tasks = [i for i, b in enumerate(main.bounds) if b > 0.0]
+    # tasks with a bound whose index moves (the scapula's m1 is 1 at every pose)
+    tasks = [i for i, b in enumerate(main.bounds) if b > 0.0
+             and any(np.nanmax(lg.m[:, i]) - np.nanmin(lg.m[:, i]) > 1e-9
+                     for _, lg in _runs(logs) if np.isfinite(lg.m[:, i]).any())]
     fig, axes = _new(max(len(tasks), 1), 1, 1.9 * max(len(tasks), 1) + 0.9, sharex=True)
     axes = axes[:, 0]
     for ax, i in zip(axes, tasks, strict=False):

@@ -64,6 +64,9 @@ OSCILLATION_WINDOW = 1.0
 #: away once its distance from the wall grew by RELEASE_DISTANCE [m].
 RELEASE_FORCE = 1.0
 RELEASE_DISTANCE = 1e-6
+#: The handle counts as inside a wall only deeper than this [m] (round-off of the barrier,
+#: which keeps the handle on the plane, is not an entry).
+WALL_TOLERANCE = 1e-9
 #: A force counts as saturated at this fraction of the coupling's max_force.
 SATURATION = 0.999
 
@@ -305,7 +308,8 @@ WEARER_METRIC_FIELDS: dict[str, tuple[str, str]] = {
                    "for the baseline)"),
     "wall_penetration_max": ("m", "deepest the handle went into a wall (0 if never; null "
                              "without walls)"),
-    "wall_entered": ("-", "true if the handle was ever inside a wall (null without walls)"),
+    "wall_entered": ("-", "true if the handle was ever inside a wall by more than 1 nm "
+                     "(round-off on the plane is no entry; null without walls)"),
     "wall_push_force_mean": ("N", "mean of the wearer's total true force into the wall (along "
                              "minus its normal) over the steps with the handle within 1 mm "
                              "of it or inside: the push the penetration is measured under; "
@@ -426,7 +430,7 @@ def summarize_wearer(log: WearerRunLog) -> dict:
             (np.abs(log.qd_cmd) / vmax).max(axis=1) >= 0.999)),
         "held_steps": log.held.sum(axis=0).tolist() if ours else None,
         "wall_penetration_max": max(0.0, -dmin) if walls else None,
-        "wall_entered": bool(dmin < 0.0) if walls else None,
+        "wall_entered": bool(dmin < -WALL_TOLERANCE) if walls else None,
         "wall_push_force_mean": _push_force(log),
         "wall_release_delay_s": _release_delay(log),
         "last_second_force_ptp": ptp.tolist(),
