@@ -100,13 +100,6 @@ def test_free_reaching_whole_run_is_lighter_to_wear_than_the_baseline():
     _assert_lighter_than_the_baseline(s["wearer"], s["baseline"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known (issue 23 report, docs/results.md): with a 4 mm / -3 mm strap fitting error the "
-    "cuffs start pre-loaded, and as the arm relaxes them the preload moves energy from the "
-    "upper-arm port to the others (its observed energy falls to -0.03 J, below the -0.01 J "
-    "margin, while the three together gain tens of J): the per-port passivity controller "
-    "raises the damping to its cap of 50 and the handle force becomes 9x the baseline's. "
-    "Remove this mark when the controller passes."))
 def test_free_reaching_with_a_fitting_error_and_sensor_noise():
     _, s = runs("wearer_free_reaching_fitted", SHORT)
     _assert_lighter_than_the_baseline(s["wearer"], s["baseline"])
