@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import math
 import timeit
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from conftest import paper_model, random_configurations
 
 from mgaxos_kinematics import _compiled
-from mgaxos_kinematics.dh import READY_POSE, SENSOR_NAMES
+from mgaxos_kinematics.dh import READY_POSE, SENSOR_LINKS, SENSOR_NAMES
 from mgaxos_kinematics.node_params import ParameterError
 from mgaxos_kinematics.sensors import WrenchError, sensor_kinematics
 from mgaxos_kinematics.wrench_chain import (
@@ -37,6 +38,19 @@ from mgaxos_kinematics.wrench_chain import (
     TareConfig,
     WrenchChain,
     WrenchConfigError,
+)
+from mgaxos_kinematics.wrench_chain_params import build_wrench_settings, wrench_param_specs
+from mgaxos_kinematics.wrench_safety import (
+    DEFAULT_STOP_FORCE,
+    DEFAULT_STOP_TORQUE,
+    MessageLimits,
+    ProtectiveStop,
+    ProtectiveStopConfig,
+    SafetyConfig,
+    WrenchFreshness,
+    WrenchInputs,
+    WrenchRejected,
+    read_wrench_message,
 )
 
 needs_numba = pytest.mark.skipif(not _compiled.AVAILABLE, reason="numba not installed")
@@ -491,3 +505,277 @@ def test_the_chain_costs_a_few_microseconds_per_period(capsys):
     if True in cost:
         assert cost[True] < cost[False] / 3
         assert cost[True] < 100e-6
+
+
+# ============================================================================ messages
+def wrench_msg(sensor="upper_arm", force=(1.0, -2.0, 3.0), torque=(0.1, 0.2, -0.3),
+               stamp=(100, 500_000_000), frame=None):
+    """A WrenchStamped-like message (duck-typed, as rclpy's)."""
+    vec = lambda v: SimpleNamespace(x=v[0], y=v[1], z=v[2])  # noqa: E731
+    return SimpleNamespace(
+        header=SimpleNamespace(frame_id=SENSOR_LINKS[sensor] if frame is None else frame,
+                               stamp=SimpleNamespace(sec=stamp[0], nanosec=stamp[1])),
+        wrench=SimpleNamespace(force=vec(force), torque=vec(torque)))
+
+
+def test_a_good_message_is_read():
+    stamp, values = read_wrench_message(wrench_msg("forearm"), "forearm", stamp_now=100.55)
+    assert stamp == pytest.approx(100.5) and values == (1.0, -2.0, 3.0, 0.1, 0.2, -0.3)
+    assert all(type(v) is float for v in values)
+    # unstamped (ros2 topic pub): no clock checks
+    assert read_wrench_message(wrench_msg(stamp=(0, 0)), "upper_arm", stamp_now=1e6)[0] == 0.0
+    np_msg = wrench_msg(force=(np.float32(1.5), 2, np.int64(-3)))
+    assert read_wrench_message(np_msg, "upper_arm")[1][:3] == (1.5, 2.0, -3.0)
+
+
+@pytest.mark.parametrize(("change", "expected"), [
+    (dict(frame="mgaxos_link4"),
+     "upper_arm: header.frame_id 'mgaxos_link4' is not 'mgaxos_upper_arm_sensor'"),
+    (dict(frame="mgaxos_handle_sensor"), "header.frame_id 'mgaxos_handle_sensor' is not"),
+    (dict(force=(1.0, math.nan, 0.0)), "upper_arm: wrench.force.y is not finite (nan)"),
+    (dict(torque=(0.0, 0.0, -math.inf)), "wrench.torque.z is not finite (-inf)"),
+    (dict(force=("1.0", 0.0, 0.0)), "wrench.force.x is not a number: '1.0'"),
+    (dict(torque=(True, 0.0, 0.0)), "wrench.torque.x is not a number: True"),
+    (dict(force=(None, 0.0, 0.0)), "wrench.force.x is not a number: None"),
+    (dict(force=(10**400, 0.0, 0.0)), "wrench.force.x is not finite"),
+    (dict(force=(300.0, 300.0, 300.0)), "wrench.force |f| = 519.6 N exceeds sensors.max_force"),
+    (dict(torque=(0.0, 51.0, 0.0)), "wrench.torque |m| = 51.0 N m exceeds sensors.max_torque"),
+    (dict(stamp=(102, 600_000_000)), "header.stamp is 2.050 s ahead of this node's clock"),
+    (dict(stamp=(99, 500_000_000)), "header.stamp is 1.050 s old (sensors.max_stamp_age"),
+    (dict(stamp=(100, 10**9)), "header.stamp is not a valid time"),
+    (dict(stamp=(-1, 0)), "header.stamp is not a valid time"),
+    (dict(stamp=(100.5, 0)), "header.stamp is not a valid time"),
+])
+def test_bad_messages_are_refused_naming_the_field(change, expected):
+    with pytest.raises(WrenchRejected) as info:
+        read_wrench_message(wrench_msg(**change), "upper_arm", stamp_now=100.55)
+    assert expected in str(info.value), str(info.value)
+    assert info.value.sensor == "upper_arm" and str(info.value).startswith(
+        f"upper_arm: {info.value.field} ")
+    assert info.value.out_of_range == ("exceeds" in expected)
+
+
+def test_missing_fields_and_order_and_limits():
+    msg = wrench_msg()
+    del msg.wrench.torque
+    with pytest.raises(WrenchRejected, match=r"wrench\.torque is missing"):
+        read_wrench_message(msg, "upper_arm")
+    with pytest.raises(WrenchRejected, match=r"header\.stamp is older than the previous"):
+        read_wrench_message(wrench_msg(), "upper_arm", previous_stamp=100.6)
+    assert read_wrench_message(wrench_msg(), "upper_arm", previous_stamp=100.5)  # equal: fine
+    tight = MessageLimits(max_force=3.0, max_stamp_age=0.0)
+    with pytest.raises(WrenchRejected, match=r"exceeds sensors\.max_force 3 N"):
+        read_wrench_message(wrench_msg(), "upper_arm", tight)
+    assert read_wrench_message(wrench_msg(force=(0, 0, 0)), "upper_arm", tight,
+                               stamp_now=1e6)  # age not checked
+    with pytest.raises(ValueError, match="unknown sensor"):
+        read_wrench_message(wrench_msg(), "elbow")
+
+
+# ============================================================================ freshness
+def test_freshness_names_the_stale_sensor():
+    f = WrenchFreshness(0.05)
+    assert not f.fresh(0.0)
+    assert f.stale(0.0) == ("no upper_arm wrench received yet; no forearm wrench received "
+                            "yet; no handle wrench received yet (sensors.timeout 0.05 s)")
+    for name in SENSOR_NAMES:
+        f.accept(name, 10.0)
+    f.accept("upper_arm", 10.04)
+    f.accept("forearm", 10.04)
+    assert f.fresh(10.049) and f.stale(10.049) is None
+    assert not f.fresh(10.06)
+    assert f.stale(10.06) == "the handle wrench is 0.060 s old (sensors.timeout 0.05 s)"
+    f.accept("handle", 10.06)
+    assert f.fresh(10.06)
+    f.reset()
+    assert "no upper_arm wrench" in f.stale(10.06)
+
+
+# ============================================================================ protective stop
+def _mags(**over):
+    """(3, 2) magnitudes, 1 N / 0.1 N m everywhere but ``sensor_force=..`` values."""
+    m = np.array([[1.0, 0.1]] * 3)
+    for key, value in over.items():
+        name, what = key.rsplit("_", 1)
+        m[SENSOR_NAMES.index(name), ("force", "torque").index(what)] = value
+    return m
+
+
+def test_protective_stop_latches_names_the_reason_and_resumes_only_below():
+    stop = ProtectiveStop()
+    assert not stop.check(_mags(forearm_force=159.9)) and stop.resume() is None
+    assert stop.check(_mags(forearm_force=183.24))
+    assert stop.latched and stop.trips == 1
+    assert stop.reason == ("forearm force 183.2 N above its protective threshold 160 N "
+                           "(protective_stop.forearm.force)")
+    assert stop.check(_mags(handle_torque=20.0))  # a second cause: the first is kept
+    assert "forearm force" in stop.reason
+    refused = stop.resume()
+    assert refused == ("resume refused: handle torque 20.0 N m above its protective "
+                       "threshold 14 N m (protective_stop.handle.torque), still")
+    assert stop.latched
+    assert stop.check(_mags())  # below now, but latched until resumed
+    assert stop.resume() is None and not stop.latched and stop.reason is None
+    assert not stop.check(_mags())
+    assert stop.check(_mags(upper_arm_force=math.nan))  # not a number: latched too
+    assert "upper_arm force nan N" in stop.reason and stop.trips == 2
+    with pytest.raises(ValueError, match=r"\(3, 2\)"):
+        stop.check(np.zeros(5))
+
+
+def test_protective_stop_checks_the_wearer_s_force_not_the_cuff_weight_nor_the_output():
+    """A reading whose raw force is over the threshold only because of the bias and the cuff's
+    weight does not stop; a wearer's force over it stops although the chain's output is
+    saturated at 100 N (the stop looks before the saturation)."""
+    cuffs = GravityConfig({"forearm": CuffMass(1.0)})  # 9.81 N
+    chain = WrenchChain(ChainConfig(gravity=cuffs))
+    inputs = WrenchInputs()
+    R = np.broadcast_to(np.eye(3), (3, 3, 3)).copy()
+    bias = np.zeros((3, 6))
+    bias[1, 2] = -5.0
+    chain.set_bias(bias)
+    for fz, latched in ((-165.0, False), (-175.5, True)):  # the weight and bias: -14.81 N
+        raw = np.zeros((3, 6))
+        raw[1, 2] = fz
+        out = chain.process(raw, R, 0.001)
+        assert np.linalg.norm(out[1, :3]) <= 100.0 + 1e-9
+        assert inputs.check(chain.compensated_magnitudes) is latched
+    assert "forearm force 160.7 N" in inputs.stop.reason
+
+
+# ============================================================================ the inputs
+def test_inputs_gate_hold_on_stale_and_refused_readings(rng):
+    inputs = WrenchInputs(SafetyConfig(timeout=0.05))
+    assert "no upper_arm wrench received yet" in inputs.gate(0.0)
+    for name in SENSOR_NAMES:
+        inputs.on_message(name, wrench_msg(name), 1.0, stamp_now=100.55)
+    assert inputs.gate(1.01) is None
+    np.testing.assert_array_equal(inputs.raw[2], [1.0, -2.0, 3.0, 0.1, 0.2, -0.3])
+    with pytest.raises(WrenchRejected, match=r"wrench\.force\.z is not finite"):
+        inputs.on_message("handle", wrench_msg("handle", force=(0, 0, math.nan),
+                                               stamp=(100, 600_000_000)), 1.02)
+    assert inputs.rejected == [0, 0, 1] and "handle: wrench.force.z" in inputs.last_rejection
+    np.testing.assert_array_equal(inputs.raw[2], [1.0, -2.0, 3.0, 0.1, 0.2, -0.3])  # kept
+    with pytest.raises(WrenchRejected, match="older than the previous"):
+        inputs.on_message("handle", wrench_msg("handle", stamp=(100, 400_000_000)), 1.03)
+    assert inputs.gate(1.049) is None
+    for name in ("upper_arm", "forearm"):
+        inputs.on_message(name, wrench_msg(name, stamp=(100, 600_000_000)), 1.04)
+    assert inputs.gate(1.06) == "the handle wrench is 0.060 s old (sensors.timeout 0.05 s)"
+    inputs.on_message("handle", wrench_msg("handle", stamp=(100, 700_000_000)), 1.06)
+    assert inputs.gate(1.06) is None and not inputs.stop.latched  # a hold, not a stop
+
+
+def test_an_absurd_reading_latches_the_stop_until_a_good_one_and_resume():
+    inputs = WrenchInputs()
+    for name in SENSOR_NAMES:
+        inputs.on_message(name, wrench_msg(name, stamp=(0, 0)), 1.0)
+    inputs.check(_mags())
+    with pytest.raises(WrenchRejected) as info:
+        inputs.on_message("forearm", wrench_msg("forearm", force=(0, 0, -700.0),
+                                                stamp=(0, 0)), 1.001)
+    assert info.value.out_of_range and inputs.stop.latched
+    assert inputs.gate(1.002).startswith("protective stop: forearm: wrench.force |f| = 700.0")
+    assert inputs.resume(1.002) == ("resume refused: the last forearm reading was beyond the "
+                                    "sensors' range")
+    inputs.on_message("forearm", wrench_msg("forearm", stamp=(0, 0)), 1.003)
+    assert inputs.resume(1.2).startswith("resume refused: the upper_arm wrench is")  # stale
+    for name in SENSOR_NAMES:
+        inputs.on_message(name, wrench_msg(name, stamp=(0, 0)), 1.2)
+    inputs.check(_mags(forearm_force=170.0))
+    assert "forearm force 170.0 N" in inputs.resume(1.2)
+    inputs.check(_mags())
+    assert inputs.resume(1.2) is None and inputs.gate(1.2) is None
+    # new thresholds keep a latched stop and its reason
+    inputs.check(_mags(handle_force=150.0))
+    reason = inputs.stop.reason
+    inputs.reconfigure(SafetyConfig(protective_stop=ProtectiveStopConfig(
+        force={"upper_arm": 200.0, "forearm": 200.0, "handle": 200.0})))
+    assert inputs.stop.latched and inputs.stop.reason == reason
+    assert inputs.resume(1.2) is None  # 150 N is below the new 200 N
+    with pytest.raises(WrenchConfigError):
+        inputs.reconfigure(ChainConfig())
+
+
+# ============================================================================ parameters
+def test_the_parameters_default_to_the_settings_defaults():
+    specs = wrench_param_specs()
+    names = [s.name for s in specs]
+    assert len(names) == len(set(names))
+    assert {"tare.samples", "gravity.forearm.com", "lowpass.cutoff_hz",
+            "protective_stop.handle.torque", "sensors.timeout"} <= set(names)
+    settings = build_wrench_settings({}, 0.001)
+    assert settings.chain == ChainConfig()
+    assert settings.safety == SafetyConfig()
+    assert all(s.description and ("[" in s.description or s.name == "tare.samples")
+               for s in specs)
+
+
+@pytest.mark.parametrize(("change", "field"), [
+    ({"gravity.forearm.mass": -0.5}, "gravity.forearm.mass"),
+    ({"gravity.forearm.com": [0.1, 0.0]}, "gravity.forearm.com"),
+    ({"lowpass.cutoff_hz": 60.0}, "lowpass.cutoff_hz"),  # rate 100 Hz: Nyquist 50 Hz
+    ({"saturation.force": 0.5}, "saturation.force"),
+    ({"protective_stop.handle.force": 500.0}, "protective_stop.handle.force"),
+    ({"sensors.max_force": 100.0}, "protective_stop.upper_arm.force"),
+    ({"sensors.timeout": 0.0}, "sensors.timeout"),
+    ({"tare.samples": 2.5}, "tare.samples"),
+    ({"tare.max_joint_speed": "fast"}, "tare.max_joint_speed"),
+    ({"deadband.torque": math.inf}, "deadband.torque"),
+])
+def test_a_bad_parameter_set_is_refused_whole_naming_the_parameter(change, field):
+    good = {"lowpass.cutoff_hz": 10.0, "gravity.handle.mass": 0.2}
+    with pytest.raises(ParameterError) as info:
+        build_wrench_settings({**good, **change}, 0.01)
+    assert str(info.value).startswith(f"{field}:"), str(info.value)
+    settings = build_wrench_settings(good, 0.01)
+    assert settings.chain.gravity.cuffs["handle"].mass == 0.2
+
+
+@pytest.mark.parametrize(("make", "field"), [
+    (lambda: ProtectiveStopConfig(force={"upper_arm": 150.0, "forearm": 160.0}),
+     "protective_stop.handle.force"),
+    (lambda: ProtectiveStopConfig(torque={**DEFAULT_STOP_TORQUE, "wrist": 1.0}),
+     "protective_stop.wrist.torque"),
+    (lambda: ProtectiveStopConfig(force={**DEFAULT_STOP_FORCE, "forearm": -1.0}),
+     "protective_stop.forearm.force"),
+    (lambda: MessageLimits(max_stamp_lead=-1.0), "sensors.max_stamp_lead"),
+    (lambda: SafetyConfig(messages=MessageLimits(max_torque=10.0)),
+     "protective_stop.upper_arm.torque"),
+    (lambda: SafetyConfig(timeout=math.nan), "sensors.timeout"),
+])
+def test_safety_settings_are_refused_naming_the_parameter(make, field):
+    with pytest.raises(WrenchConfigError) as info:
+        make()
+    assert info.value.field == field, str(info.value)
+
+
+# ============================================================================ end to end
+def test_messages_through_the_chain_into_the_wearer_controller():
+    """Three sensor messages (bias + cuff weights + a 10 N push on the handle, up in the base
+    frame) -> WrenchInputs -> WrenchChain -> WearerController: the controller receives the
+    push alone, less the deadband, and its joint torque is that push's."""
+    from mgaxos_kinematics.sensors import joint_torques
+    from mgaxos_kinematics.wearer import WearerController
+
+    model = paper_model()
+    q = READY_POSE.copy()
+    sk = sensor_kinematics(model, q=q)
+    R = sk.rotations
+    bias = np.full((3, 6), 0.5) * TORQUE_SCALE
+    push = np.zeros((3, 6))
+    push[2, :3] = R[2].T @ np.array([0.0, 0.0, 10.0])  # in the handle sensor's frame
+    raw = reading_of(CUFFS, R, push, bias)
+    inputs, chain = WrenchInputs(), WrenchChain(ChainConfig(gravity=CUFFS))
+    chain.set_bias(bias)
+    for s, name in enumerate(SENSOR_NAMES):
+        inputs.on_message(name, wrench_msg(name, force=tuple(raw[s, :3]),
+                                           torque=tuple(raw[s, 3:]), stamp=(0, 0)), 5.0)
+    assert inputs.gate(5.001) is None
+    out = chain.process(inputs.raw, R, 0.001)
+    assert not inputs.check(chain.compensated_magnitudes)
+    expected = push * (9.0 / 10.0)  # the 1 N deadband
+    np.testing.assert_allclose(out, expected, atol=1e-12)
+    result = WearerController(model).step(q, np.zeros(8), out, 0.01)
+    assert result.ok
+    np.testing.assert_allclose(result.joint_torque, joint_torques(sk, expected), atol=1e-12)

@@ -1,11 +1,13 @@
-"""The settings of the wrench chain (:mod:`.wrench_chain`), validated when they are made.
+"""The settings of the wrench chain (:mod:`.wrench_chain`) and of its safety decisions
+(:mod:`.wrench_safety`), validated when they are made.
 
 Each stage has a frozen dataclass checked in ``__post_init__``; :class:`ChainConfig` holds the
 five and checks what involves two of them. Every error is a :class:`WrenchConfigError` whose
 ``field`` is the node parameter's name (``tare.samples``, ``gravity.forearm.mass``,
 ``lowpass.cutoff_hz``, ...), so that a node refuses a parameter change naming it. The defaults
-and their reasons are in each class's docstring (the ones marked as assumptions are to be
-checked on the arm and its sensors). Units: SI (N, N m, m, kg, s, Hz, rad/s).
+and their reasons are in each class's docstring, the safety ones in :mod:`.wrench_safety`'s
+(the ones marked as assumptions are to be checked on the arm and its sensors). Units: SI (N,
+N m, m, kg, s, Hz, rad/s).
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from .dh import MAX_SENSOR_FORCE, MAX_SENSOR_TORQUE, SENSOR_NAMES
 from .node_params import ParameterError
 
 __all__ = [
+    "DEFAULT_STOP_FORCE",
+    "DEFAULT_STOP_TORQUE",
     "GRAVITY",
     "MAX_CUFF_COM",
     "MAX_CUFF_MASS",
@@ -30,6 +34,9 @@ __all__ = [
     "DeadbandConfig",
     "GravityConfig",
     "LowPassConfig",
+    "MessageLimits",
+    "ProtectiveStopConfig",
+    "SafetyConfig",
     "SaturationConfig",
     "TareConfig",
     "WrenchConfigError",
@@ -243,3 +250,87 @@ class ChainConfig:
             if not sat > dead:
                 raise WrenchConfigError(f"saturation.{what}", f"{sat:g} {unit} must exceed "
                                         f"deadband.{what} ({dead:g} {unit})")
+
+
+# ============================================================================ safety
+#: Protective thresholds by sensor [N] (ISO/TS 15066 Table A.2: wrench_safety's docstring).
+DEFAULT_STOP_FORCE: dict[str, float] = {"upper_arm": 150.0, "forearm": 160.0, "handle": 140.0}
+#: ... and [N m]: the force thresholds at a 0.1 m lever (an assumption).
+DEFAULT_STOP_TORQUE: dict[str, float] = {"upper_arm": 15.0, "forearm": 16.0, "handle": 14.0}
+
+
+@dataclass(frozen=True)
+class MessageLimits:
+    """What a sensor message may hold (node parameters ``sensors.*``): force [N] and torque
+    [N m] magnitudes (beyond: absurd), stamp lead and age [s] (age 0: not checked)."""
+
+    max_force: float = MAX_SENSOR_FORCE
+    max_torque: float = MAX_SENSOR_TORQUE
+    max_stamp_lead: float = 0.1
+    max_stamp_age: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name, low, high, unit, open_ in (
+                ("max_force", 0.0, MAX_SENSOR_FORCE, "N", True),
+                ("max_torque", 0.0, MAX_SENSOR_TORQUE, "N m", True),
+                ("max_stamp_lead", 0.0, 10.0, "s", False),
+                ("max_stamp_age", 0.0, 10.0, "s", False)):
+            object.__setattr__(self, name, _number(getattr(self, name), f"sensors.{name}",
+                                                   low, high, low_open=open_, unit=unit))
+
+
+def _thresholds(values, what: str, high: float, unit: str) -> dict[str, float]:
+    if not isinstance(values, Mapping):
+        raise WrenchConfigError(f"protective_stop.{what}",
+                                f"must map sensor names to numbers, got {values!r}")
+    unknown = set(values) - set(SENSOR_NAMES)
+    if unknown:
+        raise WrenchConfigError(f"protective_stop.{sorted(map(str, unknown))[0]}.{what}",
+                                f"unknown sensor (known: {', '.join(SENSOR_NAMES)})")
+    missing = [n for n in SENSOR_NAMES if n not in values]
+    if missing:
+        raise WrenchConfigError(f"protective_stop.{missing[0]}.{what}", "missing")
+    return {n: _number(values[n], f"protective_stop.{n}.{what}", 0.0, high, low_open=True,
+                       unit=unit) for n in SENSOR_NAMES}
+
+
+@dataclass(frozen=True)
+class ProtectiveStopConfig:
+    """Protective thresholds per sensor: force [N] and torque [N m] magnitudes."""
+
+    force: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_STOP_FORCE))
+    torque: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_STOP_TORQUE))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "force", _thresholds(self.force, "force", MAX_SENSOR_FORCE,
+                                                      "N"))
+        object.__setattr__(self, "torque", _thresholds(self.torque, "torque",
+                                                       MAX_SENSOR_TORQUE, "N m"))
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The wrench inputs' safety settings, checked as one set: a protective threshold must be
+    below the absurd-reading limit (no accepted reading could reach one at or above it).
+    ``timeout`` [s] is the parameter ``sensors.timeout``."""
+
+    messages: MessageLimits = field(default_factory=MessageLimits)
+    timeout: float = 0.05
+    protective_stop: ProtectiveStopConfig = field(default_factory=ProtectiveStopConfig)
+
+    def __post_init__(self) -> None:
+        for name, kind in (("messages", MessageLimits),
+                           ("protective_stop", ProtectiveStopConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise WrenchConfigError(name, f"must be a {kind.__name__}, got "
+                                        f"{getattr(self, name)!r}")
+        object.__setattr__(self, "timeout", _number(self.timeout, "sensors.timeout", 0.001,
+                                                    1.0, unit="s"))
+        for what, unit in (("force", "N"), ("torque", "N m")):
+            limit = getattr(self.messages, f"max_{what}")
+            for name, value in getattr(self.protective_stop, what).items():
+                if not value < limit:
+                    raise WrenchConfigError(f"protective_stop.{name}.{what}",
+                                            f"{value:g} {unit} must be below sensors.max_"
+                                            f"{what} ({limit:g} {unit}), the absurd-reading "
+                                            "limit")
