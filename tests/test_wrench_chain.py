@@ -11,6 +11,7 @@ compiled kernel against the stages' numpy code (where numba is installed).
 from __future__ import annotations
 
 import math
+import re
 import timeit
 from types import SimpleNamespace
 
@@ -779,3 +780,29 @@ def test_messages_through_the_chain_into_the_wearer_controller():
     result = WearerController(model).step(q, np.zeros(8), out, 0.01)
     assert result.ok
     np.testing.assert_allclose(result.joint_torque, joint_torques(sk, expected), atol=1e-12)
+
+
+def test_docs_list_every_parameter_with_its_default():
+    """docs/wearer.md's table: a row per parameter (per-sensor ones as ``<sensor>``) whose
+    default is the code's."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "wearer.md").read_text()
+    text = text.split("\n## Parameters\n")[1].split("\n## ")[0]
+    rows = dict(re.findall(r"^\| `([\w.<>]+)` \| ([^|]+) \|", text, re.MULTILINE))
+    specs = {s.name: s.default for s in wrench_param_specs()}
+    fmt = lambda v: f"[{', '.join(f'{x:g}' for x in v)}]" if isinstance(v, list) else f"{v:g}"  # noqa: E731
+    seen = set()
+    for name, default in specs.items():
+        parts = name.split(".")
+        if len(parts) == 3 and parts[1] in SENSOR_NAMES:
+            key = f"{parts[0]}.<sensor>.{parts[2]}"
+            values = [specs[f"{parts[0]}.{s}.{parts[2]}"] for s in SENSOR_NAMES]
+            expected = fmt(default) if isinstance(default, list) else \
+                " / ".join(fmt(v) for v in values)
+        else:
+            key, expected = name, fmt(default)
+        assert key in rows, f"docs/wearer.md has no row for {key}"
+        assert rows[key].strip().startswith(expected), (key, rows[key], expected)
+        seen.add(key)
+    assert seen == set(rows), set(rows) - seen
