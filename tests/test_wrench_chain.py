@@ -450,6 +450,19 @@ def test_reconfigure_is_whole_cancels_a_tare_and_keeps_the_filter(poses):
     np.testing.assert_array_equal(chain.lowpass.state, 1.0)
 
 
+@pytest.mark.parametrize("compiled", PATHS)
+def test_warm_up_leaves_the_chain_as_it_was(compiled, poses):
+    chain = WrenchChain(ChainConfig(gravity=CUFFS), compiled=compiled)
+    chain.process(np.full((3, 6), 3.0), poses[0], 0.001)
+    before = [a.copy() for a in (chain.lowpass.state, chain.output, chain.compensated,
+                                 chain.magnitudes, chain.tare.bias)]
+    assert chain.warm_up() >= 0.0
+    after = (chain.lowpass.state, chain.output, chain.compensated, chain.magnitudes,
+             chain.tare.bias)
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 # ============================================================================ settings
 @pytest.mark.parametrize(("make", "field"), [
     (lambda: GravityConfig({"forearm": CuffMass(-0.1)}), "gravity.forearm.mass"),

@@ -48,6 +48,8 @@ against about 37 us for the numpy stages). Units: SI (N, N m, m, kg, s, Hz).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from . import _compiled, wrench_chain_kernels
@@ -200,6 +202,20 @@ class WrenchChain:
         """Forget the filter's state (after a gap in the readings): the next reading starts
         it. The bias stays."""
         self.lowpass.reset()
+
+    def warm_up(self) -> float:
+        """Compile the kernel (or load it from numba's cache) on scratch arrays, leaving the
+        chain as it is; the time it took [s]. Call it before the control loop starts: the
+        first steady period would otherwise stall the loop for the compilation (seconds)."""
+        t0 = time.perf_counter()
+        if self.compiled:
+            z = np.zeros((N_SENSORS, 6))
+            R = np.broadcast_to(np.eye(3), (N_SENSORS, 3, 3)).copy()
+            wrench_chain_kernels.chain_step(z, R, z.copy(), self.gravity._A, z.copy(),
+                                            self._levels, 0.5, z.copy(),
+                                            np.zeros((N_SENSORS, 2)), z.copy(),
+                                            np.zeros((N_SENSORS, 2)))
+        return time.perf_counter() - t0
 
     # -- the period ------------------------------------------------------------------------
     def process(self, raw, rotations: np.ndarray, dt: float, arm_speed=None) -> np.ndarray:
