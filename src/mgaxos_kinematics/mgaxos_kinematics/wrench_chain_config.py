@@ -145,7 +145,8 @@ def _no_cuffs() -> dict[str, CuffMass]:
 
 @dataclass(frozen=True)
 class GravityConfig:
-    """The cuff of each sensor (every sensor name, nothing else).
+    """The cuff of each sensor: sensor name -> CuffMass (a sensor left out has none; an
+    unknown name is refused).
 
     Default: no mass (compensation off). The cuffs are the hardware's: weigh them, or fit
     them from readings at several poses, and set ``gravity.<sensor>.mass`` / ``.com``. Until

@@ -71,7 +71,7 @@ class Tare:
     """Bias removal: ``apply`` subtracts ``bias`` (3, 6); a tare averages N samples into it.
 
     ``start()`` begins a collection; each :meth:`add` gives one sample (already minus the cuff
-    weight at its pose, see the module docstring) with the arm's largest joint speed. The tare
+    weight at its pose, see :mod:`.wrench_chain`) with the arm's largest joint speed. The tare
     refuses, at the first sample that shows it, when a joint moves faster than
     ``max_joint_speed``, when a sample is not finite, and at the end when a sensor's samples
     spread more than ``max_spread_*`` (the wearer pushes) or their mean exceeds
