@@ -128,6 +128,7 @@ class _WearerCase:
         self.qd = np.zeros(8)
         self.stage: list[float] = []
         self.tpik: list[float] = []
+        self._pending: tuple | None = None
 
     def _wrenches(self, q, goal) -> np.ndarray:
         sk = sensor_kinematics(self.model, q=q)
@@ -144,20 +145,32 @@ class _WearerCase:
         line, ctl = self.line, self.controller
         for _ in range(n):
             if line.k % LINE_STEPS == 0:
+                self._twin_step()  # the pass's last step, before the restart
                 ctl.reset()
                 self.qd = np.zeros(8)
             w = self._wrenches(line.q, line.next_targets().handle_position)
             t0 = time.perf_counter_ns()
             res = ctl.step(line.q, self.qd, w)
             out.append((time.perf_counter_ns() - t0) * 1e-3)
-            t0 = time.perf_counter_ns()
-            twin = self.twin.step(line.q, res.targets)
-            self.tpik.append((time.perf_counter_ns() - t0) * 1e-3)
-            if not np.array_equal(twin.joint_velocities, res.joint_velocities):
-                raise AssertionError("the twin solver left the wearer's sequence")
+            # the twin steps on this step's (q, targets) one step later, just before the next
+            # wearer step: each of the two runs right after the other, neither on caches the
+            # other just warmed with the same data
+            self._twin_step()
+            self._pending = (line.q, res.targets, res.joint_velocities)
             self.stage.append(res.stage_time * 1e6)
             self.qd = res.joint_velocities
             line.q = line.q + self.qd * line.dt
+
+    def _twin_step(self) -> None:
+        if self._pending is None:
+            return
+        q, targets, qd = self._pending
+        self._pending = None
+        t0 = time.perf_counter_ns()
+        twin = self.twin.step(q, targets)
+        self.tpik.append((time.perf_counter_ns() - t0) * 1e-3)
+        if not np.array_equal(twin.joint_velocities, qd):
+            raise AssertionError("the twin solver left the wearer's sequence")
 
     def extra(self) -> dict:
         return {"stage_median_us": float(np.median(self.stage)) if self.stage else None,
