@@ -276,6 +276,7 @@ class PassivityObserver:
         self.capacity, self.max_factor = capacity, max_factor
         self.rise, self.recovery, self.margin, self.memory = rise, recovery, margin, memory
         self.window = window
+        self._dt = math.nan
         self._n = n_ports
         self.reset()
 
@@ -307,7 +308,11 @@ class PassivityObserver:
         """Add one period's port ``power`` [W] (dt [s]); return the damping factor for the
         next period (1 when ``enabled`` is False: the observer still observes)."""
         cap, margin = self.capacity, self.margin
-        leak = math.exp(-dt / self.window)
+        if dt != self._dt:  # the period's decay factors, computed once per period length
+            self._dt = dt
+            self._decay = (math.exp(-dt / self.window), math.exp(dt / self.rise),
+                           math.exp(-dt / self.memory), math.exp(-dt / self.recovery))
+        leak, grow, forget, relax = self._decay
         total = 0.0
         for i, p in enumerate(power.tolist() if hasattr(power, "tolist") else power):
             e = self._energy[i] * leak + p * dt
@@ -328,12 +333,12 @@ class PassivityObserver:
         if not enabled:
             self.factor, self.floor = 1.0, 1.0
         elif short:
-            self.factor = min(self.factor * math.exp(dt / self.rise), self.max_factor)
+            self.factor = min(self.factor * grow, self.max_factor)
             self._was_short = True
         else:
             if self._was_short:  # the loss stopped: remember most of what it took
                 self.floor = max(self.floor, FLOOR_KEPT * self.factor)
                 self._was_short = False
-            self.floor = 1.0 + (self.floor - 1.0) * math.exp(-dt / self.memory)
-            self.factor = self.floor + (self.factor - self.floor) * math.exp(-dt / self.recovery)
+            self.floor = 1.0 + (self.floor - 1.0) * forget
+            self.factor = self.floor + (self.factor - self.floor) * relax
         return self.factor

@@ -150,6 +150,8 @@ class WearerController:
         self._ints = np.array([*_SENSOR_FRAMES, *(b.start for b in _ALL_BLOCKS),
                                *(b.stop for b in _ALL_BLOCKS)], dtype=np.int64)
         self._held = np.zeros(_NT, dtype=bool)
+        self._fast_for = None
+        self._fast_value = False
         P = K
         self._params = np.zeros(P.N_PARAMS)
         self._params[P.P_M:P.P_M + 8] = self._M
@@ -175,8 +177,13 @@ class WearerController:
 
     @property
     def _fast(self) -> bool:
-        return (self.model.compiled and not self.fixtures
-                and self.solver.config.priority == TASK_NAMES)
+        """The compiled stage applies: compiled model, no fixture, the default priority."""
+        config = self.solver.config
+        if config is not self._fast_for:  # the solver may be reconfigured
+            self._fast_for = config
+            self._fast_value = bool(self.model.compiled and not self.fixtures
+                                    and config.priority == TASK_NAMES)
+        return self._fast_value
 
     def _names(self, sew_on: bool) -> tuple[str, ...]:
         """The active tasks in priority order (the SEW task only where phi is defined)."""
