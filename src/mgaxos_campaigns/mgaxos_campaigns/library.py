@@ -1,10 +1,12 @@
 """Reliability and safety campaign of the library stack (issue 6, "Library level").
 
-    python -m mgaxos_campaigns.library [--trajectories N] [--long-run-seconds S]
-        [--seed K] [--out DIR] [--quick] [--jobs J] [--fuzz-cases F] [--quiet]
+    python -m mgaxos_campaigns.library [--trajectories N] [--wearer-trajectories W]
+        [--long-run-seconds S] [--seed K] [--out DIR] [--quick] [--jobs J] [--fuzz-cases F]
+        [--quiet]
     python -m mgaxos_campaigns.library --seed K --replay INDEX [--dump-yaml PATH]
+    python -m mgaxos_campaigns.library --seed K --wearer-replay INDEX
 
-Three parts, all deterministic given ``--seed`` (wall times aside):
+Four parts, all deterministic given ``--seed`` (wall times aside):
 
 1. **Trajectory campaign** (default 10,000): random straight-line and circular handle
    trajectories of 100-300 control steps at 100 Hz, each run through the full embedded runner
@@ -41,6 +43,19 @@ Three parts, all deterministic given ``--seed`` (wall times aside):
    (including :class:`CircularMove`), random compositions, mutations of the shipped scenario
    files (garbage values, deleted and unknown keys, bad quaternions) and random YAML text.
 
+4. **Wearer campaign** (default 500; issue 23): the person inside the arm drives it, in
+   closed loop: simulated wearer -> wearer mode (admittance through the TPIK) -> servo, a
+   few simulated seconds at 100 Hz each. Case ``i`` is drawn from ``default_rng([seed,
+   i])`` (``--wearer-replay i``): random starts, random reachable reaches and holds,
+   hand-to-mouth and overhead reaches, pushes into the workspace boundary and past the
+   arm's reach, reaches ending at or passing through the Fig. 4 near-singular poses' handle
+   positions, pushes into wall fixtures; random cuff stiffness (1-10 kN/m per cuff),
+   fitting error, sensor noise, bias and lag, servo lag 0-20 ms (the solver told it), bound
+   sets A and B, default and swapped priorities (:mod:`.wearer_cases`). Checked with the
+   same per-step definitions as the commanded trajectories, plus contact with a hard stop;
+   the lowest port energy, the largest passivity damping factor, wall penetration and the
+   arm's largest distance from the wearer's cuffs are recorded (:mod:`.wearer_trajectories`).
+
 Writes ``DIR/campaign.json`` and ``DIR/campaign.md``. Exit status 0 when nothing was found,
 1 when a violation was found, 2 for a bad command line. The console script ``mgaxos-campaign`` is
 this module's :func:`main`.
@@ -74,8 +89,10 @@ from .fuzz import fuzz_generator
 from .long_run import run_long
 from .report import _jsonable, write_outputs
 from .trajectories import run_case, run_trajectory_campaign
+from .wearer_cases import make_wearer_case
+from .wearer_trajectories import run_wearer_campaign, run_wearer_case
 
-__all__ = ["main", "replay"]
+__all__ = ["main", "replay", "replay_wearer"]
 
 
 def replay(seed: int, index: int, dump_yaml: str | None = None, out=print) -> dict:
@@ -119,6 +136,41 @@ def replay(seed: int, index: int, dump_yaml: str | None = None, out=print) -> di
     return res
 
 
+def replay_wearer(seed: int, index: int, out=print) -> dict:
+    """Run one wearer case again and print what it is and what was found."""
+    model = _model()
+    spec = make_wearer_case(seed, index, model)
+    res = run_wearer_case(spec, model, keep_log=True)
+    log = res.pop("log", None)
+    d = spec.describe()
+    out(f"wearer case {index} (seed {seed}): {spec.family} {spec.variant}, bounds "
+        f"{spec.bound_set}, priority {spec.priority_kind}, scapula {spec.scapula_mode}, servo "
+        f"lag {1e3 * spec.servo_lag:.1f} ms, {spec.steps} steps")
+    out(f"  start q [deg] = {d['q0_deg']}")
+    out(f"  intention = {json.dumps(_jsonable(d['intention']))}")
+    out(f"  fitting error [mm] = {d['length_error_mm']}; couplings = "
+        f"{json.dumps(_jsonable(d['couplings']))}")
+    out(f"  sensor effects = {json.dumps(_jsonable(d['effects']))}; servo = "
+        f"{json.dumps(_jsonable(d['servo']))}")
+    out(f"  fixtures = {json.dumps(_jsonable(d['fixtures']))}; notes = "
+        f"{json.dumps(_jsonable(d['notes']))}")
+    out(f"  violations = {res['violations']}")
+    for k, v in res["first"].items():
+        out(f"  first {k}: step {v['step']} (t = {v['t']} s): {v['detail']}")
+    out(f"  worst m/m_bar (armed) = {res['worst_ratio']} at steps {res['worst_ratio_step']}")
+    out(f"  figures = {json.dumps(_jsonable(res.get('figures', {})))}")
+    out(f"  coverage = {res['coverage']}")
+    if log is not None:
+        for i, k in enumerate(res["worst_ratio_step"]):
+            if k is not None:
+                out(f"  at the worst step of {TASK_NAMES[i]} (k = {k}): q [deg] = "
+                    f"{np.round(np.degrees(log['q_meas'][k]), 4).tolist()}, m = "
+                    f"{np.round(log['m'][k], 5).tolist()}, weights = "
+                    f"{np.round(log['weights'][k], 4).tolist()}, cuff forces [N] = "
+                    f"{np.round(log['force'][k], 2).tolist()}")
+    return res
+
+
 def _count(minimum: int):
     """argparse type: an integer >= ``minimum`` (argparse names the option in its error)."""
 
@@ -154,6 +206,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--trajectories", type=_count(0), default=None,
                    help="random trajectories (default 10000; --quick: 400)")
+    p.add_argument("--wearer-trajectories", type=_count(0), default=None,
+                   help="wearer-driven cases (default 500; --quick: 60)")
     p.add_argument("--long-run-seconds", type=_seconds, default=None,
                    help="simulated seconds of the long run (default 3600; --quick: 300)")
     p.add_argument("--fuzz-cases", type=_count(0), default=None,
@@ -161,13 +215,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--out", default="results/campaign", help="output directory")
     p.add_argument("--quick", action="store_true",
-                   help="a short version: 400 trajectories, a 300 s long run, 1000 fuzzing "
-                        "cases (3-5 min on 2 cores: 182 s and 308 s measured, the machine "
-                        "loaded; the default run took 10.8 min with --jobs 2)")
+                   help="a short version: 400 trajectories, 60 wearer cases, a 300 s long "
+                        "run, 1000 fuzzing cases (3-5 min on 2 cores without the wearer "
+                        "cases: 182 s and 308 s measured, the machine loaded; the default "
+                        "run took 10.8 min with --jobs 2, before the wearer part)")
     p.add_argument("--jobs", type=_count(1), default=None,
                    help="worker processes for the trajectories (default: min(2, CPUs))")
     p.add_argument("--replay", type=_count(0), default=None, metavar="INDEX",
                    help="run trajectory INDEX of --seed alone and print its details")
+    p.add_argument("--wearer-replay", type=_count(0), default=None, metavar="INDEX",
+                   help="run wearer case INDEX of --seed alone and print its details")
     p.add_argument("--dump-yaml", default=None, metavar="PATH",
                    help="with --replay: write the trajectory's scenario file")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -180,9 +237,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.replay is not None:
         res = replay(args.seed, args.replay, args.dump_yaml)
         return 1 if any(res["violations"].values()) else 0
+    if args.wearer_replay is not None:
+        res = replay_wearer(args.seed, args.wearer_replay)
+        return 1 if any(res["violations"].values()) else 0
     n = args.trajectories if args.trajectories is not None else (400 if args.quick else 10_000)
     secs = (args.long_run_seconds if args.long_run_seconds is not None
             else (300.0 if args.quick else 3600.0))
+    nw = (args.wearer_trajectories if args.wearer_trajectories is not None
+          else (60 if args.quick else 500))
     fz = args.fuzz_cases if args.fuzz_cases is not None else (1000 if args.quick else 5000)
     jobs = args.jobs if args.jobs is not None else max(1, min(2, os.cpu_count() or 1))
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
@@ -201,6 +263,9 @@ def main(argv: list[str] | None = None) -> int:
     if n:
         say(f"[campaign] {n} trajectories, seed {args.seed}, {jobs} process(es)")
         result["trajectories"] = run_trajectory_campaign(n, args.seed, jobs, say)
+    if nw:
+        say(f"[wearer] {nw} wearer-driven cases, seed {args.seed}, {jobs} process(es)")
+        result["wearer"] = run_wearer_campaign(nw, args.seed, jobs, say)
     if secs:
         say(f"[long run] {secs:g} s simulated")
         result["long_run"] = run_long(secs, args.seed, progress=say)
@@ -209,8 +274,8 @@ def main(argv: list[str] | None = None) -> int:
         result["fuzz"] = fuzz_generator(fz, args.seed)
     result["meta"]["wall_time_s"] = time.perf_counter() - t0
     pj, pm = write_outputs(result, args.out)
-    total = sum(sum(result[k]["violations"].values()) for k in ("trajectories", "long_run",
-                                                                 "fuzz") if k in result)
+    total = sum(sum(result[k]["violations"].values())
+                for k in ("trajectories", "wearer", "long_run", "fuzz") if k in result)
     say(f"[campaign] done in {result['meta']['wall_time_s']:.0f} s: {total} violations; "
         f"wrote {pj} and {pm}")
     return 1 if total else 0

@@ -13,6 +13,8 @@ import numpy as np
 from mgaxos_kinematics.tasks import TASK_NAMES
 
 from .common import FAMILIES, HOLD_SETTLE, LONG_KINDS
+from .wearer_cases import WEARER_FAMILIES
+from .wearer_trajectories import WEARER_KINDS
 
 
 def _jsonable(x):
@@ -47,7 +49,8 @@ def _kinds_text(counts: dict) -> str:
     return ", ".join(f"{v} {k}" for k, v in bad.items())
 
 
-def _summary_table(meta: dict, tc: dict | None, lr: dict | None, fz: dict | None) -> list[str]:
+def _summary_table(meta: dict, tc: dict | None, lr: dict | None, fz: dict | None,
+                   wc: dict | None = None) -> list[str]:
     """Title, run description and the one-row-per-part summary table."""
     out = []
     out.append("# MGAXOS safety and reliability campaign (library level)")
@@ -74,6 +77,19 @@ def _summary_table(meta: dict, tc: dict | None, lr: dict | None, fz: dict | None
             f"({tc['shapes']['line']:,} lines, {tc['shapes']['circle']:,} circles), "
             f"{tc['steps']:,} steps | {_kinds_text(tc['violations'])} | "
             f"{' / '.join(_fmt_ratio(x) for x in w)} |")
+    if wc:
+        d = wc["drawn"]
+        lag = d["servo_lag"]
+        out.append(
+            f"| Wearer campaign | a simulated wearer drives the arm in wearer mode "
+            f"(admittance through the TPIK) through a lagging servo: random reaches and "
+            f"holds, pushes into the workspace boundary and past the arm's reach, reaches "
+            f"ending at or through the Fig. 4 near-singular poses, pushes into walls; cuff "
+            f"stiffness {_kn(d['stiffness_n_per_m'])} kN/m, fitting error, sensor effects on "
+            f"{d['sensor_effects']}, servo lag 0 / ≤ 10 / 10-20 ms on {lag['0']} / "
+            f"{lag['up_to_10ms']} / {lag['10_to_20ms']} | {wc['cases']:,} cases, "
+            f"{wc['steps']:,} steps | {_kinds_text(wc['violations'])} | "
+            f"{' / '.join(_fmt_ratio(x) for x in wc['worst_ratio'])} |")
     if lr:
         c = lr["commands"]
         w = lr["worst_ratio"]
@@ -101,17 +117,20 @@ def _summary_table(meta: dict, tc: dict | None, lr: dict | None, fz: dict | None
     return out
 
 
-def _kinds_section(tc: dict | None, lr: dict | None) -> list[str]:
+def _kinds_section(tc: dict | None, lr: dict | None, wc: dict | None = None) -> list[str]:
     """Violations by kind, and the split of manipulability violations by joint locks."""
-    kinds = list(LONG_KINDS)
+    kinds = list(dict.fromkeys([*LONG_KINDS, *WEARER_KINDS]))
     out = ["## Violations by kind", ""]
-    out.append("| Kind | Trajectory campaign (steps / trajectories) | Long run (steps) |")
-    out.append("|---|---|---|")
+    out.append("| Kind | Trajectory campaign (steps / trajectories) | Wearer campaign (steps / "
+               "cases) | Long run (steps) |")
+    out.append("|---|---|---|---|")
     for k in kinds:
         a = (f"{tc['violations'].get(k, 0)} / {tc['trajectories_with_violations'].get(k, 0)}"
              if tc and k in tc["violations"] else "–")
-        b = str(lr["violations"].get(k, 0)) if lr else "–"
-        out.append(f"| {k} | {a} | {b} |")
+        w = (f"{wc['violations'].get(k, 0)} / {wc['cases_with_violations'].get(k, 0)}"
+             if wc and k in wc["violations"] else "–")
+        b = str(lr["violations"].get(k, 0)) if lr and k in lr["violations"] else "–"
+        out.append(f"| {k} | {a} | {w} | {b} |")
     out.append("")
     for label, part in (("trajectory campaign", tc), ("long run", lr)):
         c = (part or {}).get("manipulability_violation_causes")
@@ -159,6 +178,74 @@ def _trajectory_section(tc: dict) -> list[str]:
               f"runner loop {tc['loop_us_per_step']:.0f} us/step, solver "
               f"{tc['solver_us_per_step'] or 0:.0f} us/step (per process).")
     return [*out, "", timing, ""]
+
+
+def _kn(pair) -> str:
+    lo, hi = pair
+    return "–" if lo is None else f"{lo / 1e3:.1f}-{hi / 1e3:.1f}"
+
+
+def _fig(x, fmt: str = "{:.3g}") -> str:
+    """A figure entry ({value, index, ...}) as 'value (case i)'."""
+    if x is None:
+        return "–"
+    return f"{fmt.format(x['value'])} (case {x['index']})"
+
+
+def _wearer_section(wc: dict) -> list[str]:
+    """Coverage and passivity by family, where the worst ratios were found, timing."""
+    out = ["## Wearer campaign: coverage and passivity by family", "",
+           "| Family | Cases | Steps | Violations | At a bound (≤ 1.02 m̄) | Reconstructing | "
+           "Anti-windup held | Joint-limited | Velocity-scaled | Wall-blocked | Near Type 2 / "
+           "Type 4 | Started below a bound | Min port energy [J] | Below -0.15 J | Max "
+           "damping factor | Max cuff separation [mm] | Worst m/m̄ (pos, rot, SEW) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name in WEARER_FAMILIES:
+        f = wc["families"].get(name)
+        if not f or not f["cases"]:
+            continue
+        cv, wr = f["coverage"], f["worst_ratio"]
+        sep = f["max_cuff_separation"]
+        out.append(
+            f"| {name} | {f['cases']} | {f['steps']:,} | {f['violations']} | "
+            f"{cv['at_bound']} | {cv['reconstructing']} | {cv['held']} | "
+            f"{cv['joint_limited']} | {cv['velocity_saturated']} | {cv['wall_blocked']} | "
+            f"{cv['near_type2']} / {cv['near_type4']} | {f['started_below_a_bound']} | "
+            f"{_fmt_num(f['min_port_energy'])} | {f['below_energy_tolerance']} | "
+            f"{_fmt_num(f['max_damping_factor'])} | "
+            f"{'–' if sep is None else f'{1e3 * sep:.0f}'} | "
+            f"{_fmt_ratio(wr[1])}, {_fmt_ratio(wr[2])}, {_fmt_ratio(wr[3])} |")
+    pa = wc["passivity"]
+    pen = wc["max_wall_penetration"]
+    out += ["", "Worst m_i/m̄_i, where:", "",
+            "| Task | Worst ratio | Case | Family | Bounds | Replay |",
+            "|---|---|---|---|---|---|"]
+    for i, name in enumerate(TASK_NAMES):
+        x = wc["worst_ratio"][i]
+        if x is None:
+            out.append(f"| {name} | – (never armed) | | | | |")
+        else:
+            out.append(f"| {name} | {x['ratio']:.4f} | {x['index']} (step {x['step']}) | "
+                       f"{x['family']} {x['variant']} | {x['bound_set']} | `{x['replay']}` |")
+    out += ["",
+            f"Passivity: lowest observed port energy {_fig(pa['min_port_energy'])} J "
+            f"({_fig(pa['min_port_energy_started_above_bounds'])} J among the cases that "
+            f"started with every bounded index at or above its bound); "
+            f"{pa['cases_below_energy_tolerance']} cases below {pa['energy_tolerance']} J, "
+            f"{pa['cases_below_energy_tolerance_started_below_a_bound']} of them started "
+            f"below a bound ({pa['cases_started_below_a_bound']} cases did); damping factor "
+            f"at its maximum in {pa['cases_damping_at_max']} cases. Wall penetration at most "
+            f"{_fig(pen, '{:.2e}')} m; cuff force at most {wc['max_cuff_force']:.1f} N; the "
+            f"arm's cuffs at most {_fig(wc['max_cuff_separation'], '{:.3f}')} m from the "
+            f"wearer's.", "",
+            f"Timing: {wc['wall_time_s']:.0f} s wall for {wc['steps']:,} steps "
+            f"({wc['wall_us_per_step']:.0f} us a step per process: wearer, controller, servo "
+            f"and checks).", ""]
+    return out
+
+
+def _fmt_num(x) -> str:
+    return "–" if x is None else f"{x:.3g}"
 
 
 def _long_run_section(lr: dict) -> list[str]:
@@ -212,9 +299,15 @@ def _fuzz_section(fz: dict) -> list[str]:
     ]
 
 
-def _violations_section(tc: dict | None, lr: dict | None, fz: dict | None) -> list[str]:
+def _violations_section(tc: dict | None, lr: dict | None, fz: dict | None,
+                        wc: dict | None = None) -> list[str]:
     """Every violation record kept (the first 40 of each part)."""
     recs = []
+    if wc:
+        recs += [f"- wearer case {r['index']} ({r['family']} {r['variant']}, bounds "
+                 f"{r['bound_set']}, servo lag {1e3 * r['servo_lag']:.1f} ms): {r['kind']} at "
+                 f"step {r['step']} ({r['steps_violating']} steps): {r['detail']} — "
+                 f"`{r['replay']}`" for r in wc["violation_records"][:40]]
     if tc:
         recs += [f"- trajectory {r['index']} ({r['family']} {r['shape']}, bounds "
                  f"{r['bound_set']}, priority {r['priority']}, servo {r['servo']}): "
@@ -234,15 +327,18 @@ def render_markdown(result: dict) -> str:
     step time per window)."""
     meta = result.get("meta", {})
     tc, lr, fz = result.get("trajectories"), result.get("long_run"), result.get("fuzz")
-    out = _summary_table(meta, tc, lr, fz)
-    out += _kinds_section(tc, lr)
+    wc = result.get("wearer")
+    out = _summary_table(meta, tc, lr, fz, wc)
+    out += _kinds_section(tc, lr, wc)
     if tc:
         out += _trajectory_section(tc)
+    if wc:
+        out += _wearer_section(wc)
     if lr:
         out += _long_run_section(lr)
     if fz:
         out += _fuzz_section(fz)
-    out += _violations_section(tc, lr, fz)
+    out += _violations_section(tc, lr, fz, wc)
     return "\n".join(out)
 
 
