@@ -500,10 +500,12 @@ def test_writer_json_and_markdown(tmp_path, campaign, long_run, fuzz):
 def test_cli_small_run_and_replay(tmp_path, capsys):
     out = tmp_path / "c"
     status = library.main(["--trajectories", "3", "--long-run-seconds", "6", "--fuzz-cases", "40",
-                     "--jobs", "1", "--out", str(out), "--quiet"])
+                           "--wearer-trajectories", "2", "--jobs", "1", "--out", str(out),
+                           "--quiet"])
     data = json.loads((out / "campaign.json").read_text())
+    assert data["wearer"]["cases"] == 2
     assert status == (1 if any(sum(data[k]["violations"].values())
-                               for k in ("trajectories", "long_run", "fuzz")) else 0)
+                               for k in ("trajectories", "wearer", "long_run", "fuzz")) else 0)
     assert (out / "campaign.md").exists()
     assert capsys.readouterr().out == ""
     library.main(["--seed", "0", "--replay", "2", "--dump-yaml", str(tmp_path / "t2.yaml")])

@@ -39,6 +39,8 @@ NODE_SCRIPTS = {  # console script -> (package, launcher module, node module)
     (["--long-run-seconds", "nan"], "--long-run-seconds"),
     (["--jobs", "two"], "--jobs"),
     (["--replay", "-1"], "--replay"),
+    (["--wearer-trajectories", "-1"], "--wearer-trajectories"),
+    (["--wearer-replay", "x"], "--wearer-replay"),
 ])
 def test_campaign_bad_option_is_named(args, option, capsys):
     with pytest.raises(SystemExit) as exc:
