@@ -9,9 +9,10 @@ message package, the command lines that drive a rig included.
 **Library campaign** (``mgaxos-campaign``, or ``python -m mgaxos_campaigns.library``;
 no ROS needed). Deterministic given ``--seed``: 10,000 random straight-line and circular handle
 trajectories through the embedded runner (trajectory -> TPIK -> servo simulator), a simulated
-hour of random commands in one long-lived loop, and 5,000 generator-fuzzing cases
-(``--quick``: 400, 300 s, 1,000). Every control step is checked for non-finite or over-limit
-joint velocities, commands past the safe stops, positions past the hard stops, armed
+hour of random commands in one long-lived loop, 5,000 generator-fuzzing cases and 500
+wearer-driven cases, a simulated wearer moving the arm in wearer mode through a lagging servo
+(``--quick``: 400, 300 s, 1,000, 60). Every control step is checked for non-finite or
+over-limit joint velocities, commands past the safe stops, positions past the hard stops, armed
 manipulability indices below 0.98 of their bound, refused valid and accepted invalid commands,
 exceptions, and (long run) drift of held tasks; it also measures RSS and the step time.
 Writes ``campaign.json`` and ``campaign.md``.
@@ -22,10 +23,12 @@ Writes ``campaign.json`` and ``campaign.md``.
 * :mod:`.monitor` -- :class:`~.monitor.SafetyMonitor` and the definitions of the violations;
 * :mod:`.cases` -- case generation (:func:`~.cases.make_case`);
 * :mod:`.trajectories` -- running, checking and aggregating the cases;
+* :mod:`.wearer_cases` -- the wearer-driven cases (:func:`~.wearer_cases.make_wearer_case`);
+* :mod:`.wearer_trajectories` -- running, checking and aggregating them;
 * :mod:`.long_run` -- the long run (:func:`~.long_run.run_long`);
 * :mod:`.fuzz` -- generator fuzzing (:func:`~.fuzz.fuzz_generator`);
 * :mod:`.report` -- ``campaign.json`` and ``campaign.md``;
-* :mod:`.library` -- the command line (``main``, ``--replay``).
+* :mod:`.library` -- the command line (``main``, ``--replay``, ``--wearer-replay``).
 
 **Node campaign** (``python3 -m mgaxos_campaigns.ros.node_campaign --out DIR``, under ROS 2
 Jazzy after ``colcon build``): starts the installed ``tpik``, ``servo_sim`` and

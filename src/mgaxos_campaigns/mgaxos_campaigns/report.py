@@ -227,17 +227,22 @@ def _wearer_section(wc: dict) -> list[str]:
         else:
             out.append(f"| {name} | {x['ratio']:.4f} | {x['index']} (step {x['step']}) | "
                        f"{x['family']} {x['variant']} | {x['bound_set']} | `{x['replay']}` |")
+    up = wc["started_above_bounds"]
     out += ["",
-            f"Passivity: lowest observed port energy {_fig(pa['min_port_energy'])} J "
-            f"({_fig(pa['min_port_energy_started_above_bounds'])} J among the cases that "
-            f"started with every bounded index at or above its bound); "
+            f"Passivity: lowest observed port energy {_fig(pa['min_port_energy'])} J; "
             f"{pa['cases_below_energy_tolerance']} cases below {pa['energy_tolerance']} J, "
-            f"{pa['cases_below_energy_tolerance_started_below_a_bound']} of them started "
-            f"below a bound ({pa['cases_started_below_a_bound']} cases did); damping factor "
-            f"at its maximum in {pa['cases_damping_at_max']} cases. Wall penetration at most "
-            f"{_fig(pen, '{:.2e}')} m; cuff force at most {wc['max_cuff_force']:.1f} N; the "
-            f"arm's cuffs at most {_fig(wc['max_cuff_separation'], '{:.3f}')} m from the "
-            f"wearer's.", "",
+            f"{pa['cases_below_energy_tolerance_started_below_a_bound']} of them among the "
+            f"{pa['cases_started_below_a_bound']} that started with an index below its bound "
+            f"(the solver's bound recovery then moves the arm, whatever the wearer does); "
+            f"damping factor at its maximum in {pa['cases_damping_at_max']} cases. Wall "
+            f"penetration at most {_fig(pen, '{:.2e}')} m; cuff force at most "
+            f"{wc['max_cuff_force']:.1f} N (the coupling's saturation); the arm's cuffs at "
+            f"most {_fig(wc['max_cuff_separation'], '{:.3f}')} m from the wearer's.", "",
+            f"The {up['cases']} cases that started with every bounded index at or above its "
+            f"bound: lowest port energy {_fig(up['min_port_energy'])} J, "
+            f"{up['cases_below_energy_tolerance']} below {pa['energy_tolerance']} J; wall "
+            f"penetration at most {_fig(up['max_wall_penetration'], '{:.2e}')} m; cuffs at "
+            f"most {_fig(up['max_cuff_separation'], '{:.3f}')} m from the wearer's.", "",
             f"Timing: {wc['wall_time_s']:.0f} s wall for {wc['steps']:,} steps "
             f"({wc['wall_us_per_step']:.0f} us a step per process: wearer, controller, servo "
             f"and checks).", ""]

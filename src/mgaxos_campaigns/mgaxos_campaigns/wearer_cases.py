@@ -19,8 +19,9 @@ driving a lagging servo (:class:`mgaxos_servo_sim.servo.ServoSimulator`); it is 
   elbow flexion of 3-15 deg: past the arm's manipulability bound (m2 = 0.02 at about
   12.5 deg), within the wearer's reach; held, in half the cases then back;
 * ``past_reach``: the same with the wearer's upper arm and forearm 3-8 mm longer than the
-  exoskeleton's and an elbow of 3-6 deg: the hand target lies beyond the exoskeleton's
-  straight-arm reach, so the wearer keeps pulling at a straight arm;
+  exoskeleton's and an elbow of 3-5 deg: the hand target lies at least 2 mm beyond what the
+  exoskeleton reaches with the hand orientation held (redrawn otherwise), so the wearer keeps
+  pulling at a straight arm;
 * ``fig4_type2`` / ``fig4_wrist``: reaches ending at, passing through, or leaving and coming
   back to the handle position of the Fig. 4 near-singular poses (common.FIG4_POSES_DEG) with
   the pose's orientation and SEW angle, from the trajectory campaign's starts around each
@@ -49,7 +50,7 @@ from mgaxos_kinematics.model import ExoskeletonModel
 from mgaxos_kinematics.tasks import TASK_NAMES
 from mgaxos_servo_sim.wearer import DEFAULT_COUPLINGS, LENGTH_NAMES, human_arm_model
 from mgaxos_servo_sim.wearer_cases import boundary_reach, hand_to_mouth, overhead_reach, wall_push
-from mgaxos_servo_sim.wearer_intention import Intention, Segment, arm_reach
+from mgaxos_servo_sim.wearer_intention import Intention, IntentionError, Segment
 
 from .cases import _fig4_starts
 from .common import (
@@ -218,18 +219,34 @@ def _outward(rng, model, q0: np.ndarray, spread: float = 0.3) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
+def _beyond_reach(model, q0: np.ndarray, target: np.ndarray) -> float:
+    """How far [m] the hand ``target`` lies beyond what the arm reaches with the hand
+    orientation of q0 held: |target - h - S| - (Lu + Lf), h = H - W the hand offset of q0
+    (as boundary_reach places its target). > 0: out of the arm's reach."""
+    kin = model.evaluate(q0[None])
+    F = kin.frames[0]
+    h = kin.handle_position[0] - F[6, :3, 3]
+    reach = model.lengths.upper_arm + model.lengths.forearm
+    return float(np.linalg.norm(target - h - F[2, :3, 3])) - reach
+
+
+#: A past_reach target lies at least this far beyond the arm's reach [m].
+MIN_BEYOND = 0.002
+
+
 def _draw_boundary(rng, model, human, q0, family, notes):
-    elbow = float(rng.uniform(3.0, 15.0) if family == "boundary" else rng.uniform(3.0, 6.0))
+    elbow = float(rng.uniform(3.0, 15.0) if family == "boundary" else rng.uniform(3.0, 5.0))
     direction = _outward(rng, model, q0)
     back = bool(rng.random() < 0.5)
     intention = boundary_reach(human, q0, direction=tuple(direction), elbow_deg=elbow,
                                duration=float(rng.uniform(1.0, 2.5)),
                                hold=float(rng.uniform(0.5, 1.5)), return_to_start=back)
     notes["elbow_deg"] = elbow
-    p_end = np.array(intention.segments[0].to)
-    S = _hand(model, q0)[3]
-    notes["target_from_shoulder_m"] = float(np.linalg.norm(p_end - S))
-    notes["exo_reach_m"] = arm_reach(model)
+    beyond = _beyond_reach(model, q0, np.array(intention.segments[0].to))
+    notes["beyond_reach_m"] = beyond
+    if family == "past_reach" and beyond < MIN_BEYOND:
+        raise IntentionError(f"past_reach: the target is {beyond:.4f} m beyond the arm's "
+                             "reach, not past it")
     return intention, "back" if back else "held", []
 
 

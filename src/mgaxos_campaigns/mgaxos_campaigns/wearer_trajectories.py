@@ -343,8 +343,6 @@ def _passivity(results: list[dict], seed: int) -> dict:
     below = [r for r, f in figs if f.get("min_port_energy", 0.0) < ENERGY_TOLERANCE]
     return {
         "min_port_energy": _extreme_of(results, "min_port_energy", seed),
-        "min_port_energy_started_above_bounds": _extreme_of(
-            results, "min_port_energy", seed, where=lambda r: not _started_below(r)),
         "max_damping_factor": _extreme_of(results, "max_damping_factor", seed, larger=True),
         "cases_damping_at_max": sum(1 for _, f in figs
                                     if f.get("max_damping_factor", 1.0) >= 0.999 * top),
@@ -354,6 +352,21 @@ def _passivity(results: list[dict], seed: int) -> dict:
             1 for r in below if _started_below(r)),
         "below_energy_tolerance": [r["index"] for r in below][:50],
         "cases_started_below_a_bound": sum(1 for r in results if _started_below(r)),
+    }
+
+
+def _started_above(results: list[dict], seed: int) -> dict:
+    """The recorded figures of the cases that started with every bounded index at or above
+    its bound (where the solver's bound recovery has nothing to do)."""
+    above = [r for r in results if not _started_below(r)]
+    return {
+        "cases": len(above),
+        "min_port_energy": _extreme_of(above, "min_port_energy", seed),
+        "cases_below_energy_tolerance": sum(
+            1 for r in above
+            if (r.get("figures") or {}).get("min_port_energy", 0.0) < ENERGY_TOLERANCE),
+        "max_wall_penetration": _extreme_of(above, "wall_penetration", seed, larger=True),
+        "max_cuff_separation": _extreme_of(above, "max_cuff_separation", seed, larger=True),
     }
 
 
@@ -387,7 +400,12 @@ def aggregate(results: list[dict], seed: int, n: int, jobs: int, wall: float) ->
     return {
         "cases": n, "seed": seed, "jobs": jobs, "steps": steps,
         "violations": counts, "cases_with_violations": with_kind,
-        "violation_records": records, "worst_ratio": worst, "families": families,
+        "violation_records": records, "worst_ratio": worst,
+        "min_active_ratio": [min((r["min_active_ratio"][i] for r in results
+                                  if r.get("min_active_ratio") and
+                                  r["min_active_ratio"][i] is not None), default=None)
+                             for i in range(len(TASK_NAMES))],
+        "families": families,
         "coverage": {k: sum(int(bool(r["coverage"].get(k))) for r in results)
                      for k in WEARER_COVERAGE},
         "passivity": _passivity(results, seed),
@@ -395,6 +413,7 @@ def aggregate(results: list[dict], seed: int, n: int, jobs: int, wall: float) ->
         "max_cuff_force": max((f.get("max_cuff_force", 0.0) for f in figures), default=0.0),
         "max_cuff_separation": _extreme_of(results, "max_cuff_separation", seed,
                                            larger=True),
+        "started_above_bounds": _started_above(results, seed),
         "drawn": {
             "bound_sets": _tally(r["bound_set"] for r in results),
             "priorities": _tally(r["priority"] for r in results),
