@@ -43,7 +43,7 @@ from mgaxos_servo_sim.wearer import SimulatedWearer, cuff_states
 
 from .common import _MAX_RECORDS, DT, STEP_KINDS, _model
 from .monitor import SafetyMonitor
-from .trajectories import _mp_context
+from .trajectories import _mp_context, _tally
 from .wearer_cases import WEARER_FAMILIES, WearerCase, make_wearer_case
 
 __all__ = ["WEARER_KINDS", "build_loop", "run_wearer_campaign", "run_wearer_case"]
@@ -432,9 +432,3 @@ def aggregate(results: list[dict], seed: int, n: int, jobs: int, wall: float) ->
         "exceptions": [r["error"] for r in results if r["error"]][:20],
     }
 
-
-def _tally(items) -> dict:
-    out: dict[str, int] = {}
-    for x in items:
-        out[x] = out.get(x, 0) + 1
-    return dict(sorted(out.items()))

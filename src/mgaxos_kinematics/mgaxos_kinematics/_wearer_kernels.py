@@ -337,6 +337,11 @@ for _name, _shape in (("positions", (3, 3)), ("rotations", (3, 3, 3)),
     WORKSPACE[_name] = (_offset, _shape)
     _offset += int(np.prod(np.array(_shape)))
 WORKSPACE_SIZE = _offset
+# the offsets as module constants, which the kernel reads at compile time: the layout above is
+# the only place it is written
+_POS, _ROT, _JAC, _TAU, _POW, _FORCE, _TARGET, _X, _REST, _MEAS, _V, _L, _LINV, _Q = (
+    WORKSPACE[n][0] for n in ("positions", "rotations", "jacobians", "tau", "power", "force",
+                              "target", "x", "rest", "meas", "v", "L", "Linv", "Q"))
 #: The integer constants of wearer_step: the sensors' D-H frames, then the task blocks'
 #: starts and stops (TASK_NAMES order).
 INT_FRAMES, INT_STARTS, INT_STOPS = 0, 3, 7
@@ -363,34 +368,15 @@ def wearer_step(F, J, hand_position, phi, q0, wrenches, qd, origins, ints, cutof
             mm += b * b
         if ff > f2 or mm > m2:
             return STAGE_BAD_WRENCH
-    o = 0
-    positions = ws[o:o + 9].reshape((3, 3))
-    o += 9
-    rotations = ws[o:o + 27].reshape((3, 3, 3))
-    o += 27
-    jacobians = ws[o:o + 144].reshape((3, 6, 8))
-    o += 144
-    tau = ws[o:o + 8]
-    o += 8
-    power = ws[o:o + 3]
-    o += 3
-    force = ws[o:o + 8]
-    o += 8
-    target = ws[o:o + 14]
-    o += 14
-    x = ws[o:o + 14]
-    o += 14
-    rest = ws[o:o + 14]
-    o += 14
-    meas = ws[o:o + 14]
-    o += 14
-    v = ws[o:o + 8]
-    o += 8
-    L = ws[o:o + 64].reshape((8, 8))
-    o += 64
-    Linv = ws[o:o + 64].reshape((8, 8))
-    o += 64
-    Q = ws[o:o + 64].reshape((8, 8))
+    positions = ws[_POS:_POS + 9].reshape((3, 3))
+    rotations = ws[_ROT:_ROT + 27].reshape((3, 3, 3))
+    jacobians = ws[_JAC:_JAC + 144].reshape((3, 6, 8))
+    tau, power, force = ws[_TAU:_TAU + 8], ws[_POW:_POW + 3], ws[_FORCE:_FORCE + 8]
+    target, x, rest = ws[_TARGET:_TARGET + 14], ws[_X:_X + 14], ws[_REST:_REST + 14]
+    meas, v = ws[_MEAS:_MEAS + 14], ws[_V:_V + 8]
+    L = ws[_L:_L + 64].reshape((8, 8))
+    Linv = ws[_LINV:_LINV + 64].reshape((8, 8))
+    Q = ws[_Q:_Q + 64].reshape((8, 8))
     meas[0] = q0
     ok = wearer_stage(F, ints[INT_FRAMES:INT_FRAMES + 3], origins, wrenches, qd, True, J,
                       hand_position, phi, ints[INT_STARTS:INT_STARTS + 4],
